@@ -190,9 +190,7 @@ class Rig(ABC):
         """The rig's clock (s): simulated time, or the monotonic clock on hardware."""
 
     @abstractmethod
-    def command(
-        self, targets: dict[str, float], speeds: dict[str, float] | None = None
-    ) -> None:
+    def command(self, targets: dict[str, float], speeds: dict[str, float] | None = None) -> None:
         """Move joints to `targets` (names from JOINTS; rad or mm). Optional `speeds`
         (rad/s or mm/s) cap the actuator speed per joint. Raises JointLimitError for an
         out-of-limit target and moves nothing then."""

@@ -252,8 +252,10 @@ class RigSpec:
         """Limits of a joint name from `hw.interface.JOINTS` (rad, or mm for focal)."""
         if joint.endswith("_focal_mm"):
             return self.lens.focal_min_mm, self.lens.focal_max_mm
-        key = "neck_pan_deg" if joint.startswith("neck") else (
-            "pan_deg" if "_pan" in joint else "tilt_deg"
+        key = (
+            "neck_pan_deg"
+            if joint.startswith("neck")
+            else ("pan_deg" if "_pan" in joint else "tilt_deg")
         )
         r = self.limits[key]
         return math.radians(r.min), math.radians(r.max)
@@ -276,13 +278,13 @@ def _merge(obj: Any, data: Any, path: str) -> Any:
         changes = {}
         for key, value in data.items():
             if key not in fields:
-                raise SpecError(
-                    f"unknown key {path}{key!s}; known keys here: {', '.join(fields)}"
-                )
+                raise SpecError(f"unknown key {path}{key!s}; known keys here: {', '.join(fields)}")
             changes[key] = _merge(getattr(obj, key), value, f"{path}{key}.")
         try:
-            return dataclasses.replace(obj, **changes) if not isinstance(obj, RigSpec) else (
-                _replace_unvalidated(obj, changes)
+            return (
+                dataclasses.replace(obj, **changes)
+                if not isinstance(obj, RigSpec)
+                else (_replace_unvalidated(obj, changes))
             )
         except SpecError:
             raise

@@ -1,0 +1,484 @@
+"""Scene files (``scenes/*.toml``) -> validated scene definitions -> compiled geometry.
+
+`load_scene("sand")` reads a built-in scene, `load_scene(path)` any file of the same
+schema; `compile_scene(scene, seed)` turns it into a `CompiledScene` that both renderers
+draw. The same (scene, seed) always compiles to the same geometry. World frame REP-103
+(x forward, y left, z up), metres; colours linear RGB albedo.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+
+from hw.transforms import make_T, rot_z
+from synth.compiled import (
+    INDEX_BACKGROUND,
+    INDEX_TARGET,
+    CompiledScene,
+    Heightfield,
+    MeshPart,
+    Sky,
+    Sun,
+    TargetInfo,
+)
+
+SCENES_DIR = Path(__file__).resolve().parent.parent / "scenes"
+SHAPES = ("sphere", "box", "cylinder")
+#: the flat skirt that carries the ground from the terrain grid's border to the horizon (m)
+SKIRT_RADIUS_M = 400.0
+
+
+class SceneError(ValueError):
+    """A scene name or scene file is wrong; the message names the file and key."""
+
+
+@dataclass(frozen=True)
+class Wave:
+    amplitude_m: float
+    wavelength_m: float
+    direction_deg: float
+
+
+@dataclass(frozen=True)
+class TerrainDef:
+    centre_m: tuple[float, float]
+    size_m: tuple[float, float]
+    cell_m: float
+    border_fade_m: float
+    albedo: tuple[float, float, float]
+    albedo_variation: float
+    roughness_m: float
+    roughness_scale_m: float
+    waves: tuple[Wave, ...]
+
+
+@dataclass(frozen=True)
+class ObjectDef:
+    kind: str  # "target" or "distractor"
+    shape: str
+    size_m: float
+    position_m: tuple[float, ...]  # (x, y) on the ground, or (x, y, z) centre
+    albedo: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RocksDef:
+    count: int
+    radius_m: tuple[float, float]
+    region_m: tuple[tuple[float, float], tuple[float, float]]
+    keep_clear_m: float
+    albedo: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class LightDef:
+    sun_azimuth_deg: float
+    sun_elevation_deg: float
+    sun_irradiance: float
+    ambient: tuple[float, float, float]
+    sky: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class SceneDef:
+    name: str
+    description: str
+    ground: str
+    terrain: TerrainDef
+    target: ObjectDef
+    objects: tuple[ObjectDef, ...]
+    rocks: RocksDef
+    light: LightDef
+    source: str
+
+
+def builtin_scenes() -> list[str]:
+    """Names of the scenes shipped in scenes/."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
+
+
+def load_scene(name_or_path: str | Path) -> SceneDef:
+    """A built-in scene by name ("flat", "sand") or a scene file by path."""
+    p = Path(name_or_path)
+    if p.suffix != ".toml":
+        if str(name_or_path) not in builtin_scenes():
+            raise SceneError(
+                f"unknown scene {str(name_or_path)!r}; built-in scenes are "
+                f"{', '.join(builtin_scenes())}, or give the path of a .toml scene file"
+            )
+        p = SCENES_DIR / f"{name_or_path}.toml"
+    if not p.is_file():
+        raise SceneError(f"scene file {p} does not exist")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{p}: not valid TOML: {exc}") from None
+    return _parse(data, str(p))
+
+
+# --- parsing with errors that name file and key ------------------------------------------
+
+
+class _Table:
+    def __init__(self, data: Any, path: str, file: str):
+        if not isinstance(data, dict):
+            raise SceneError(f"{file}: {path or 'top level'} must be a table")
+        self.data, self.path, self.file = data, path, file
+        self.used: set[str] = set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def err(self, key: str, msg: str) -> SceneError:
+        return SceneError(f"{self.file}: {self._key(key)} {msg}")
+
+    def get(self, key: str, default: Any = ...) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.err(key, "is missing")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = ..., lo: float = -math.inf, hi: float = math.inf):
+        v = self.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.err(key, f"must be a number, got {v!r}")
+        if not lo <= v <= hi:
+            raise self.err(key, f"must be in [{lo}, {hi}], got {v}")
+        return float(v)
+
+    def vector(
+        self, key: str, n: int | tuple[int, ...], default: Any = ..., lo=-math.inf, hi=math.inf
+    ):
+        v = self.get(key, default)
+        ns = (n,) if isinstance(n, int) else n
+        if not isinstance(v, list) or len(v) not in ns:
+            raise self.err(key, f"must be a list of {' or '.join(map(str, ns))} numbers, got {v!r}")
+        out = []
+        for x in v:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not lo <= x <= hi:
+                raise self.err(key, f"must hold numbers in [{lo}, {hi}], got {v!r}")
+            out.append(float(x))
+        return tuple(out)
+
+    def table(self, key: str, default: Any = ...) -> _Table:
+        return _Table(self.get(key, default), self._key(key), self.file)
+
+    def done(self) -> None:
+        unknown = set(self.data) - self.used
+        if unknown:
+            k = sorted(unknown)[0]
+            raise self.err(
+                k, f"is not a known key; known keys here: {', '.join(sorted(self.used))}"
+            )
+
+
+def _albedo(t: _Table, key: str = "albedo") -> tuple[float, float, float]:
+    return t.vector(key, 3, lo=0.0, hi=1.0)
+
+
+def _object(t: _Table, kind: str) -> ObjectDef:
+    shape = t.get("shape", "sphere")
+    if shape not in SHAPES:
+        raise t.err("shape", f"must be one of {', '.join(SHAPES)}, got {shape!r}")
+    obj = ObjectDef(
+        kind=kind,
+        shape=shape,
+        size_m=t.number("size_m", lo=0.01, hi=10.0),
+        position_m=t.vector("position_m", (2, 3)),
+        albedo=_albedo(t),
+    )
+    t.done()
+    return obj
+
+
+def _parse(data: dict, file: str) -> SceneDef:
+    top = _Table(data, "", file)
+    name = top.get("name")
+    ground = top.get("ground")
+    if ground not in ("flat", "sand"):
+        raise top.err("ground", f"must be 'flat' or 'sand', got {ground!r}")
+    description = top.get("description", "")
+
+    tt = top.table("terrain")
+    waves_raw = tt.get("waves", [])
+    if not isinstance(waves_raw, list):
+        raise tt.err("waves", "must be an array of tables ([[terrain.waves]])")
+    waves = []
+    for i, w in enumerate(waves_raw):
+        wt = _Table(w, f"terrain.waves[{i}]", file)
+        waves.append(
+            Wave(
+                wt.number("amplitude_m", lo=0.0, hi=5.0),
+                wt.number("wavelength_m", lo=0.05, hi=1000.0),
+                wt.number("direction_deg"),
+            )
+        )
+        wt.done()
+    terrain = TerrainDef(
+        centre_m=tt.vector("centre_m", 2),
+        size_m=tt.vector("size_m", 2, lo=1.0, hi=500.0),
+        cell_m=tt.number("cell_m", lo=0.02, hi=10.0),
+        border_fade_m=tt.number("border_fade_m", 0.0, lo=0.0),
+        albedo=_albedo(tt),
+        albedo_variation=tt.number("albedo_variation", 0.0, lo=0.0, hi=0.5),
+        roughness_m=tt.number("roughness_m", 0.0, lo=0.0, hi=1.0),
+        roughness_scale_m=tt.number("roughness_scale_m", 1.0, lo=0.05),
+        waves=tuple(waves),
+    )
+    if terrain.size_m[0] / terrain.cell_m * terrain.size_m[1] / terrain.cell_m > 1_000_000:
+        raise tt.err("cell_m", "gives more than a million terrain cells; use a larger cell")
+    tt.done()
+
+    target = _object(top.table("target"), "target")
+    objs_raw = top.get("objects", [])
+    if not isinstance(objs_raw, list):
+        raise top.err("objects", "must be an array of tables ([[objects]])")
+    objects = []
+    for i, o in enumerate(objs_raw):
+        ot = _Table(o, f"objects[{i}]", file)
+        kind = ot.get("kind", "distractor")
+        if kind != "distractor":
+            raise ot.err(
+                "kind", f"must be 'distractor' (the target has its own table), got {kind!r}"
+            )
+        objects.append(_object(ot, kind))
+
+    rt = top.table("rocks", {"count": 0, "albedo": [0.3, 0.3, 0.3]})
+    region = rt.get("region_m", [[0.0, 1.0], [0.0, 1.0]])
+    if (
+        not isinstance(region, list)
+        or len(region) != 2
+        or not all(isinstance(r, list) and len(r) == 2 for r in region)
+    ):
+        raise rt.err("region_m", "must be [[x_min, x_max], [y_min, y_max]]")
+    count = rt.get("count", 0)
+    if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= 500:
+        raise rt.err("count", f"must be an integer 0..500, got {count!r}")
+    rocks = RocksDef(
+        count=count,
+        radius_m=rt.vector("radius_m", 2, [0.05, 0.2], lo=0.005, hi=2.0),
+        region_m=(tuple(map(float, region[0])), tuple(map(float, region[1]))),
+        keep_clear_m=rt.number("keep_clear_m", 1.0, lo=0.0),
+        albedo=_albedo(rt),
+    )
+    rt.done()
+
+    lt = top.table("light")
+    light = LightDef(
+        sun_azimuth_deg=lt.number("sun_azimuth_deg"),
+        sun_elevation_deg=lt.number("sun_elevation_deg", lo=1.0, hi=90.0),
+        sun_irradiance=lt.number("sun_irradiance", lo=0.0, hi=10.0),
+        ambient=lt.vector("ambient", 3, lo=0.0, hi=5.0),
+        sky=lt.vector("sky", 3, lo=0.0, hi=5.0),
+    )
+    lt.done()
+    top.done()
+    return SceneDef(
+        name=str(name),
+        description=str(description),
+        ground=ground,
+        terrain=terrain,
+        target=target,
+        objects=tuple(objects),
+        rocks=rocks,
+        light=light,
+        source=file,
+    )
+
+
+# --- compilation -------------------------------------------------------------------------
+
+
+def terrain_heightfield(t: TerrainDef, seed: int) -> Heightfield:
+    """The terrain grid: waves (seeded phases), smooth seeded roughness, border fade."""
+    rng = np.random.default_rng([seed, 1])
+    nx = int(round(t.size_m[0] / t.cell_m)) + 1
+    ny = int(round(t.size_m[1] / t.cell_m)) + 1
+    x0 = t.centre_m[0] - t.size_m[0] / 2
+    y0 = t.centre_m[1] - t.size_m[1] / 2
+    xs = x0 + np.arange(nx) * t.cell_m
+    ys = y0 + np.arange(ny) * t.cell_m
+    X, Y = np.meshgrid(xs, ys)
+    Z = np.zeros_like(X)
+    for w in t.waves:
+        d = math.radians(w.direction_deg)
+        phase = rng.uniform(0, 2 * math.pi)
+        Z += w.amplitude_m * np.sin(
+            2 * math.pi * (X * math.cos(d) + Y * math.sin(d)) / w.wavelength_m + phase
+        )
+    if t.roughness_m > 0:
+        Z += _smooth_noise(rng, X.shape, t.roughness_scale_m / t.cell_m) * t.roughness_m
+    if t.border_fade_m > 0:
+        edge = np.minimum.reduce([X - xs[0], xs[-1] - X, Y - ys[0], ys[-1] - Y])
+        s = np.clip(edge / t.border_fade_m, 0.0, 1.0)
+        Z *= s * s * (3 - 2 * s)
+    return Heightfield(float(x0), float(y0), t.cell_m, t.cell_m, Z)
+
+
+def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], scale_cells: float):
+    """Unit-std Gaussian noise low-passed to a correlation length of `scale_cells`."""
+    from scipy.ndimage import gaussian_filter
+
+    n = gaussian_filter(rng.standard_normal(shape), sigma=max(scale_cells / 2, 0.5), mode="wrap")
+    return n / (n.std() + 1e-12)
+
+
+def _terrain_mesh(hf: Heightfield, t: TerrainDef, seed: int) -> MeshPart:
+    ny, nx = hf.heights.shape
+    xs = hf.x0 + np.arange(nx) * hf.dx
+    ys = hf.y0 + np.arange(ny) * hf.dy
+    X, Y = np.meshgrid(xs, ys)
+    V = np.stack([X.ravel(), Y.ravel(), hf.heights.ravel()], axis=1)
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    F = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])  # CCW from above
+    gy, gx = np.gradient(hf.heights, hf.dy, hf.dx)
+    N = np.stack([-gx.ravel(), -gy.ravel(), np.ones(nx * ny)], axis=1)
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    rng = np.random.default_rng([seed, 2])
+    var = 1 + t.albedo_variation * _smooth_noise(rng, (ny, nx), 2.0).ravel()
+    albedo = np.clip(np.asarray(t.albedo)[None, :] * var[:, None], 0, 1)
+    return MeshPart("terrain", V, F.astype(np.int64), N, albedo, "ground")
+
+
+def _skirt_mesh(hf: Heightfield, t: TerrainDef) -> MeshPart:
+    """A flat ring at z=0 from the grid's border out to SKIRT_RADIUS_M."""
+    ny, nx = hf.heights.shape
+    x1, y1 = hf.x0 + (nx - 1) * hf.dx, hf.y0 + (ny - 1) * hf.dy
+    cx, cy = (hf.x0 + x1) / 2, (hf.y0 + y1) / 2
+    R = SKIRT_RADIUS_M
+    inner = np.array([[hf.x0, hf.y0], [x1, hf.y0], [x1, y1], [hf.x0, y1]])
+    outer = np.array([[cx - R, cy - R], [cx + R, cy - R], [cx + R, cy + R], [cx - R, cy + R]])
+    V = np.concatenate([inner, outer])
+    V = np.concatenate([V, np.zeros((8, 1))], axis=1)
+    F = []
+    for i in range(4):
+        j = (i + 1) % 4
+        F += [[i, 4 + i, 4 + j], [i, 4 + j, j]]
+    F = np.array(F, dtype=np.int64)
+    N = np.tile([0.0, 0.0, 1.0], (8, 1))
+    albedo = np.tile(np.asarray(t.albedo), (8, 1))
+    return MeshPart("skirt", V, F, N, albedo, "ground")
+
+
+def _shape_mesh(shape: str, size_m: float) -> trimesh.Trimesh:
+    if shape == "sphere":
+        return trimesh.creation.icosphere(subdivisions=3, radius=size_m / 2)
+    if shape == "box":
+        return trimesh.creation.box(extents=(size_m, size_m, size_m))
+    return trimesh.creation.cylinder(radius=size_m / 2, height=size_m, sections=32)
+
+
+def _half_height(shape: str, size_m: float) -> float:
+    return size_m / 2
+
+
+def _part(name: str, mesh: trimesh.Trimesh, albedo, material: str, index: int, pos, static=True):
+    albedo_v = np.tile(np.asarray(albedo, float), (len(mesh.vertices), 1))
+    return MeshPart(
+        name,
+        np.asarray(mesh.vertices, float),
+        np.asarray(mesh.faces, np.int64),
+        np.asarray(mesh.vertex_normals, float),
+        albedo_v,
+        material,
+        index,
+        make_T(t=np.asarray(pos, float)),
+        static,
+    )
+
+
+def _ground_position(hf: Heightfield, obj: ObjectDef) -> tuple[float, float, float]:
+    if len(obj.position_m) == 3:
+        return obj.position_m  # centre given
+    x, y = obj.position_m
+    return (x, y, float(hf.height_at(x, y)) + _half_height(obj.shape, obj.size_m))
+
+
+def _rocks(hf: Heightfield, r: RocksDef, keep_clear: list[np.ndarray], seed: int):
+    rng = np.random.default_rng([seed, 3])
+    parts, spheres = [], []
+    tries = 0
+    while len(parts) < r.count and tries < 100 * max(r.count, 1):
+        tries += 1
+        x = rng.uniform(*r.region_m[0])
+        y = rng.uniform(*r.region_m[1])
+        rad = rng.uniform(*r.radius_m)
+        p = np.array([x, y])
+        if any(np.linalg.norm(p - c[:2]) < r.keep_clear_m + rad for c in keep_clear):
+            continue
+        m = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+        v = np.asarray(m.vertices)
+        bump = 1 + 0.25 * np.sin(v @ rng.normal(size=3) * 2.5 + rng.uniform(0, 6))
+        scale = np.array([1.0, rng.uniform(0.7, 1.1), rng.uniform(0.45, 0.8)]) * rad
+        m.vertices = v * bump[:, None] * scale
+        m = trimesh.Trimesh(m.vertices, m.faces, process=False)
+        z = float(hf.height_at(x, y)) + 0.25 * scale[2]
+        yaw = rng.uniform(0, 2 * math.pi)
+        m.vertices = m.vertices @ rot_z(yaw).T
+        shade = np.clip(np.asarray(r.albedo) * rng.uniform(0.8, 1.2), 0, 1)
+        parts.append(_part(f"rock{len(parts)}", m, shade, "rock", INDEX_BACKGROUND, (x, y, z)))
+        spheres.append((np.array([x, y, z]), float(rad * 1.25)))
+        keep_clear.append(np.array([x, y, z]))
+    return parts, spheres
+
+
+def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
+    """Geometry, materials and light of `scene` for `seed` (deterministic)."""
+    hf = terrain_heightfield(scene.terrain, seed)
+    parts = [_terrain_mesh(hf, scene.terrain, seed), _skirt_mesh(hf, scene.terrain)]
+    tpos = _ground_position(hf, scene.target)
+    tmesh = _shape_mesh(scene.target.shape, scene.target.size_m)
+    parts.append(
+        _part("target", tmesh, scene.target.albedo, "target", INDEX_TARGET, tpos, static=False)
+    )
+    spheres = []
+    keep = [np.zeros(3), np.asarray(tpos)]
+    for i, o in enumerate(scene.objects):
+        pos = _ground_position(hf, o)
+        parts.append(
+            _part(
+                f"object{i}",
+                _shape_mesh(o.shape, o.size_m),
+                o.albedo,
+                "distractor",
+                INDEX_BACKGROUND,
+                pos,
+            )
+        )
+        rad = TargetInfo(o.shape, o.size_m, pos, o.albedo).bounding_radius_m
+        spheres.append((np.asarray(pos, float), rad))
+        keep.append(np.asarray(pos, float))
+    rock_parts, rock_spheres = _rocks(hf, scene.rocks, keep, seed)
+    parts += rock_parts
+    spheres += rock_spheres
+    L = scene.light
+    az, el = math.radians(L.sun_azimuth_deg), math.radians(L.sun_elevation_deg)
+    sun_dir = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+    return CompiledScene(
+        name=scene.name,
+        seed=seed,
+        parts=parts,
+        target=TargetInfo(scene.target.shape, scene.target.size_m, tpos, scene.target.albedo),
+        sun=Sun(sun_dir, L.sun_irradiance),
+        sky=Sky(L.ambient, L.sky),
+        terrain=hf,
+        ground=scene.ground,
+        occluder_spheres=spheres,
+    )
+
+
+def target_rest_position(compiled: CompiledScene, x: float, y: float) -> tuple[float, float, float]:
+    """Centre of the scene's target resting on the terrain at (x, y)."""
+    t = compiled.target
+    return (x, y, float(compiled.terrain.height_at(x, y)) + _half_height(t.shape, t.size_m))
