@@ -92,8 +92,8 @@ class SensorSpec:
     full_well_e: float = 6000.0
     #: read noise of one readout (electrons rms)
     read_noise_e: float = 4.0
-    #: bits the image is quantised to
-    adc_bits: int = 8
+    #: bits of the ADC (the delivered image is 8-bit sRGB)
+    adc_bits: int = 10
     #: principal-point offset from the array centre (native pixels), from calibration
     principal_offset_px: tuple[float, float] = (0.0, 0.0)
     #: lens distortion, OpenCV plumb_bob (k1, k2, p1, p2, k3); zero for the simulator

@@ -1,0 +1,121 @@
+"""The simulated wheeled base: unicycle kinematics on the terrain, with vibration on sand.
+
+The body integrates (forward speed, yaw rate) commands exactly (arcs), rests its four
+wheels on the terrain to get heave, roll and pitch, and on sand adds a seeded,
+speed-dependent vibration (a sum of sinusoids at 6-18 Hz) that shakes the cameras. The
+pose *estimate* it reports is what odometry plus an inclinometer would give: the true
+planar pose and terrain attitude, without the vibration.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hw.spec import RigSpec
+from hw.transforms import pose_from_xyz_rpy
+from synth.compiled import Heightfield
+
+
+class Body:
+    """Planar pose (x, y, yaw) in the world plus attitude from the terrain under the wheels."""
+
+    def __init__(
+        self,
+        spec: RigSpec,
+        terrain: Heightfield,
+        seed: int,
+        start_xy_yaw: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        vibration_rad: float = 0.0,
+    ):
+        self.spec = spec
+        self.terrain = terrain
+        self.x, self.y, self.yaw = (float(v) for v in start_xy_yaw)
+        self.t_s = 0.0
+        self.v = 0.0
+        self.w = 0.0
+        self.odometer_m = 0.0
+        self.vibration_rad = vibration_rad
+        rng = np.random.default_rng([seed, 5])
+        self._vib_freq = rng.uniform(6.0, 18.0, size=(3, 4))
+        self._vib_phase = rng.uniform(0, 2 * math.pi, size=(3, 4))
+        self._vib_amp = rng.uniform(0.5, 1.0, size=(3, 4))
+        self._vib_amp /= np.sqrt((self._vib_amp**2).sum(axis=1, keepdims=True) / 2)
+
+    def set_velocity(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
+        b = self.spec.body
+        vmax, wmax = b.max_forward_m_s, math.radians(b.max_yaw_rate_deg_s)
+        if not (math.isfinite(forward_m_s) and abs(forward_m_s) <= vmax + 1e-12):
+            raise ValueError(
+                f"forward speed {forward_m_s:g} m/s is outside -{vmax:g}..{vmax:g} m/s"
+            )
+        if not (math.isfinite(yaw_rate_rad_s) and abs(yaw_rate_rad_s) <= wmax + 1e-12):
+            raise ValueError(
+                f"yaw rate {math.degrees(yaw_rate_rad_s):g} deg/s is outside "
+                f"-{b.max_yaw_rate_deg_s:g}..{b.max_yaw_rate_deg_s:g} deg/s"
+            )
+        self.v, self.w = float(forward_m_s), float(yaw_rate_rad_s)
+
+    def advance_to(self, t_s: float) -> None:
+        """Integrate the current command exactly up to `t_s`."""
+        dt = t_s - self.t_s
+        if dt <= 0:
+            return
+        v, w = self.v, self.w
+        if abs(w) < 1e-12:
+            self.x += v * dt * math.cos(self.yaw)
+            self.y += v * dt * math.sin(self.yaw)
+        else:
+            yaw1 = self.yaw + w * dt
+            self.x += v / w * (math.sin(yaw1) - math.sin(self.yaw))
+            self.y -= v / w * (math.cos(yaw1) - math.cos(self.yaw))
+            self.yaw = yaw1
+        self.odometer_m += abs(v) * dt
+        self.t_s = t_s
+
+    def _attitude(self) -> tuple[float, float, float]:
+        """(z, roll, pitch) of the robot frame from the wheel contact heights."""
+        g = self.spec.geometry
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        hx, hy = g.wheelbase_m / 2, g.track_m / 2
+        local = np.array([[hx, hy], [hx, -hy], [-hx, hy], [-hx, -hy]])  # FL FR RL RR
+        wx = self.x + local[:, 0] * c - local[:, 1] * s
+        wy = self.y + local[:, 0] * s + local[:, 1] * c
+        h = self.terrain.height_at(wx, wy)
+        front, rear = (h[0] + h[1]) / 2, (h[2] + h[3]) / 2
+        left, right = (h[0] + h[2]) / 2, (h[1] + h[3]) / 2
+        pitch = math.atan2(rear - front, g.wheelbase_m)  # nose down positive (REP-103)
+        roll = math.atan2(left - right, g.track_m)
+        z = float(h.mean()) + g.wheel_radius_m
+        return z, roll, pitch
+
+    def vibration(self, t_s: float) -> tuple[float, float, float]:
+        """(heave m, roll rad, pitch rad) of the shake at `t_s`, scaled by the speed."""
+        if self.vibration_rad <= 0:
+            return 0.0, 0.0, 0.0
+        b = self.spec.body
+        level = self.vibration_rad * (
+            0.15
+            + 0.85
+            * min(
+                1.0,
+                (
+                    abs(self.v) / b.max_forward_m_s
+                    + abs(self.w) / math.radians(b.max_yaw_rate_deg_s)
+                ),
+            )
+        )
+        osc = (self._vib_amp * np.sin(2 * math.pi * self._vib_freq * t_s + self._vib_phase)).sum(1)
+        return float(osc[0] * level * 0.05), float(osc[1] * level), float(osc[2] * level)
+
+    def pose_true(self, t_s: float) -> np.ndarray:
+        """T_world_robot at `t_s` (call after advance_to(t_s)), vibration included."""
+        z, roll, pitch = self._attitude()
+        dz, droll, dpitch = self.vibration(t_s)
+        return pose_from_xyz_rpy(self.x, self.y, z + dz, roll + droll, pitch + dpitch, self.yaw)
+
+    def pose_estimate(self) -> np.ndarray:
+        """T_world_robot as odometry and an inclinometer report it (no vibration)."""
+        z, roll, pitch = self._attitude()
+        return pose_from_xyz_rpy(self.x, self.y, z, roll, pitch, self.yaw)
