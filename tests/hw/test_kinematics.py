@@ -1,0 +1,105 @@
+"""The kinematic chain against independent code, and the inverse (pixel -> bearing)."""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from hw.interface import JointState
+from hw.kinematics import (
+    RigKinematics,
+    bearing_of_direction,
+    direction_of_bearing,
+    pixel_to_bearing,
+    project_world,
+)
+from hw.optics import intrinsics_for
+from hw.spec import RigSpec
+from hw.transforms import R_BODY_OPTICAL, invert_T, pose_from_xyz_rpy
+
+SPEC = RigSpec()
+KIN = RigKinematics(SPEC)
+
+
+def _random_state(rng):
+    d = np.radians
+    return JointState(
+        neck_pan_rad=d(rng.uniform(-120, 120)),
+        left_pan_rad=d(rng.uniform(-90, 90)),
+        left_tilt_rad=d(rng.uniform(-60, 45)),
+        right_pan_rad=d(rng.uniform(-90, 90)),
+        right_tilt_rad=d(rng.uniform(-60, 45)),
+        left_focal_mm=rng.uniform(6, 36),
+        right_focal_mm=rng.uniform(6, 36),
+    )
+
+
+def test_optical_frame_constant():
+    # optical z (forward) is body x, optical x (right) is body -y, optical y (down) is -z
+    np.testing.assert_array_equal(R_BODY_OPTICAL @ [0, 0, 1], [1, 0, 0])
+    np.testing.assert_array_equal(R_BODY_OPTICAL @ [1, 0, 0], [0, -1, 0])
+    np.testing.assert_array_equal(R_BODY_OPTICAL @ [0, 1, 0], [0, 0, -1])
+    assert np.linalg.det(R_BODY_OPTICAL) == pytest.approx(1.0)
+
+
+def test_paper_signs_pan_right_tilt_up():
+    j = JointState(left_pan_rad=math.radians(30), left_tilt_rad=math.radians(15))
+    T = KIN.T_robot_cam(j, "left")
+    az, el = bearing_of_direction((T[:3, :3] @ [0, 0, 1])[None])
+    assert math.degrees(az[0]) == pytest.approx(30)
+    assert math.degrees(el[0]) == pytest.approx(15)
+    # neck right moves both eyes right, and the left eye is on the robot's left (+y)
+    j = JointState(neck_pan_rad=math.radians(20))
+    TL, TR = KIN.T_robot_cam(j, "left"), KIN.T_robot_cam(j, "right")
+    az, _ = bearing_of_direction((TL[:3, :3] @ [0, 0, 1])[None])
+    assert math.degrees(az[0]) == pytest.approx(20)
+    assert (
+        KIN.T_robot_cam(JointState(), "left")[1, 3] > KIN.T_robot_cam(JointState(), "right")[1, 3]
+    )
+    assert np.linalg.norm(TL[:3, 3] - TR[:3, 3]) == pytest.approx(SPEC.geometry.baseline_m)
+
+
+def test_projection_agrees_with_cv2_project_points():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        j = _random_state(rng)
+        side = rng.choice(["left", "right"])
+        T_world_robot = pose_from_xyz_rpy(*rng.normal(size=3), *rng.normal(scale=0.1, size=3))
+        T_world_cam = KIN.T_world_cam(T_world_robot, j, side)
+        intr = intrinsics_for(SPEC, j.focal_mm(side), "640x480")
+        # points in front of the camera
+        p_cam = np.column_stack(
+            [rng.uniform(-2, 2, 20), rng.uniform(-2, 2, 20), rng.uniform(1, 30, 20)]
+        )
+        p_world = p_cam @ T_world_cam[:3, :3].T + T_world_cam[:3, 3]
+        T_cam_world = invert_T(T_world_cam)
+        rvec, _ = cv2.Rodrigues(T_cam_world[:3, :3])
+        uv_cv, _ = cv2.projectPoints(p_world, rvec, T_cam_world[:3, 3], intr.K, np.zeros(5))
+        np.testing.assert_allclose(
+            project_world(p_world, T_world_cam, intr), uv_cv[:, 0], atol=1e-7
+        )
+
+
+def test_pixel_bearing_round_trip_random_states():
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        j = _random_state(rng)
+        side = rng.choice(["left", "right"])
+        T = KIN.T_robot_cam(j, side)
+        intr = intrinsics_for(SPEC, j.focal_mm(side), "320x240")
+        uv = rng.uniform([0, 0], [320, 240], size=(5, 2))
+        az, el = pixel_to_bearing(uv, T, intr)
+        # a point along each bearing from the optical centre projects back onto the pixel
+        pts = np.array([T[:3, 3] + 7.0 * direction_of_bearing(a, e) for a, e in zip(az, el)])
+        p_cam = (pts - T[:3, 3]) @ T[:3, :3]
+        np.testing.assert_allclose(intr.project(p_cam), uv, atol=1e-8)
+
+
+def test_bearing_of_direction_inverse():
+    rng = np.random.default_rng(2)
+    for _ in range(100):
+        a, e = rng.uniform(-math.pi, math.pi), rng.uniform(-1.5, 1.5)
+        az, el = bearing_of_direction(direction_of_bearing(a, e)[None])
+        assert az[0] == pytest.approx(a, abs=1e-12)
+        assert el[0] == pytest.approx(e, abs=1e-12)
