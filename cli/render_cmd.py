@@ -1,0 +1,126 @@
+"""`chameleon render`: one physically configured stereo capture with exact ground truth."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from cli.main import CliError
+
+
+def _floats(text: str, n: tuple[int, ...], flag: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise CliError(f"{flag} takes comma-separated numbers, got {text!r}") from None
+    if len(vals) not in n or not all(math.isfinite(v) for v in vals):
+        raise CliError(
+            f"{flag} takes {' or '.join(map(str, n))} finite comma-separated numbers, got {text!r}"
+        )
+    return vals
+
+
+def _pair(text: str, flag: str) -> tuple[float, float]:
+    v = _floats(text, (1, 2), flag)
+    return (v[0], v[-1])
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "render",
+        help="render one stereo capture of a scene with ground truth",
+        description=(
+            "Render both cameras of the rig once, with the joints where you put them, and "
+            "write DIR/left.png, right.png (8-bit RGB), *_mask.png (target pixels), "
+            "*_depth.png (16-bit mm) and capture.json (intrinsics, poses, joint state and "
+            "the target's ground truth). The robot stands at the world origin facing +x "
+            "unless --robot-pose moves it. Negative values work as --pan-deg -20,20 or "
+            "--pan-deg=-20,20."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
+    p.add_argument("--backend", default="pyrender", choices=["pyrender", "blender"])
+    p.add_argument("--resolution", default="640x480", help="sensor readout mode")
+    p.add_argument("--focal-mm", default="6", help="focal length, one value or LEFT,RIGHT")
+    p.add_argument("--neck-deg", default="0", help="neck pan (right +)")
+    p.add_argument("--pan-deg", default="0,0", help="camera pans LEFT,RIGHT (right +)")
+    p.add_argument("--tilt-deg", default="-5,-5", help="camera tilts LEFT,RIGHT (up +)")
+    p.add_argument(
+        "--target-xyz",
+        default=None,
+        help="move the target's centre to X,Y,Z world metres (Z taken as given)",
+    )
+    p.add_argument(
+        "--robot-pose", default="0,0,0", help="robot X,Y (m) and yaw (deg, left +) in the world"
+    )
+    p.add_argument("--seed", type=int, default=0, help="scene layout and sensor noise seed")
+    p.add_argument("--rig", default=None, help="TOML file overriding the rig spec")
+    p.add_argument("--no-noise", action="store_true", help="turn shot and read noise off")
+    p.add_argument("--out", default="renders/capture", help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from hw.interface import JointLimitError, JointState, TruthRequest, check_joint_limits
+    from hw.spec import RigSpec, SpecError
+    from synth.capture_io import write_capture
+    from synth.scene import SceneError, compile_scene, load_scene
+
+    try:
+        spec = RigSpec.load(args.rig)
+        spec.sensor.mode(args.resolution)
+    except SpecError as exc:
+        raise CliError(str(exc)) from None
+    fl, fr = _pair(args.focal_mm, "--focal-mm")
+    neck = _floats(args.neck_deg, (1,), "--neck-deg")[0]
+    pl, pr = _pair(args.pan_deg, "--pan-deg")
+    tl, tr = _pair(args.tilt_deg, "--tilt-deg")
+    rx, ry, ryaw = _floats(args.robot_pose, (3,), "--robot-pose")
+    r = math.radians
+    joints = JointState(r(neck), r(pl), r(tl), r(pr), r(tr), fl, fr)
+    try:
+        check_joint_limits(spec, joints.as_dict())
+    except JointLimitError as exc:
+        raise CliError(f"{exc} (see --rig to change the rig's limits)") from None
+    try:
+        compiled = compile_scene(load_scene(args.scene), args.seed)
+    except SceneError as exc:
+        raise CliError(str(exc)) from None
+    if args.target_xyz is not None:
+        compiled = compiled.with_target_at(tuple(_floats(args.target_xyz, (3,), "--target-xyz")))
+
+    from synth.sim_rig import SimRig
+
+    rig = SimRig(
+        resolution=args.resolution,
+        seed=args.seed,
+        backend=args.backend,
+        spec=spec,
+        start_pose=(rx, ry, r(ryaw)),
+        joints=joints,
+        sensor_noise=not args.no_noise,
+        compiled=compiled,
+    )
+    try:
+        frames = rig.capture(truth=TruthRequest(target=True, mask=True, depth=True))
+    finally:
+        rig.close()
+    t = compiled.target
+    header = {
+        "scene": compiled.name,
+        "backend": args.backend,
+        "seed": args.seed,
+        "resolution": args.resolution,
+        "target_info": {"shape": t.shape, "size_m": t.size_m},
+    }
+    path = write_capture(Path(args.out), frames, header, rig.state())
+    for side, f in frames.items():
+        tt = f.truth.target
+        where = (
+            f"at ({tt.center_px[0]:.1f}, {tt.center_px[1]:.1f}) px" if tt.visible else "not visible"
+        )
+        print(f"{side}: target {where}, range {tt.range_m:.2f} m")
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,269 @@
+"""Capture directories on disk: images, masks, depth and ``capture.json``.
+
+One capture is one exposure of both cameras. Files (see the README's "capture.json"):
+``left.png``/``right.png`` (8-bit RGB), ``left_mask.png``/``right_mask.png`` (the target's
+pixels, 255), ``left_depth.png``/``right_depth.png`` (16-bit millimetres along the optical
+axis; 0 = no surface, 65535 = 65.535 m or farther) and ``capture.json``. Files are written
+to a temporary name and moved into place, so a crash never leaves a half-written file, and
+a capture directory either gets every file or none.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from hw.interface import Frame, FrameTruth, JointState, RigState, TargetTruth
+from hw.optics import Intrinsics
+
+SCHEMA = "chameleon.capture/1"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+class CaptureError(ValueError):
+    """A capture directory is missing files or has a malformed capture.json."""
+
+
+@dataclass
+class Capture:
+    """A capture read back: the header (scene, backend, seed, ...) and frames by camera."""
+
+    header: dict[str, Any]
+    frames: dict[str, Frame]
+    state: RigState | None = None
+
+
+def _truth_json(t: TargetTruth) -> dict[str, Any]:
+    return {
+        "visible": t.visible,
+        "visible_fraction": t.visible_fraction,
+        "center_px": list(t.center_px),
+        "bbox_px": list(t.bbox_px) if t.bbox_px is not None else None,
+        "bearing_deg": {
+            "azimuth": math.degrees(t.azimuth_rad),
+            "elevation": math.degrees(t.elevation_rad),
+        },
+        "range_m": t.range_m,
+    }
+
+
+def _truth_from_json(d: dict[str, Any]) -> TargetTruth:
+    return TargetTruth(
+        visible=bool(d["visible"]),
+        center_px=tuple(d["center_px"]),
+        bbox_px=tuple(d["bbox_px"]) if d["bbox_px"] is not None else None,
+        azimuth_rad=math.radians(d["bearing_deg"]["azimuth"]),
+        elevation_rad=math.radians(d["bearing_deg"]["elevation"]),
+        range_m=float(d["range_m"]),
+        visible_fraction=float(d.get("visible_fraction", 1.0)),
+    )
+
+
+def depth_to_png16(depth_m: np.ndarray) -> np.ndarray:
+    """Metres (inf = nothing) -> uint16 millimetres (0 = nothing, saturating at 65535)."""
+    d = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0.0)
+    return np.clip(d, 0, 65535).astype(np.uint16)
+
+
+def png16_to_depth(png: np.ndarray) -> np.ndarray:
+    """uint16 millimetres -> metres, with 0 -> inf."""
+    d = png.astype(np.float32) / 1000.0
+    d[png == 0] = np.inf
+    return d
+
+
+def capture_json(
+    frames: dict[str, Frame], header: dict[str, Any], state: RigState | None = None
+) -> dict[str, Any]:
+    """The capture.json document for `frames` (one exposure; all frames share it)."""
+    first = next(iter(frames.values()))
+    truth = first.truth
+    doc: dict[str, Any] = {"schema": SCHEMA, **header, "stamp_s": first.stamp_s}
+    doc["robot"] = {
+        "T_world_robot": (truth.T_world_robot if truth else first.T_world_robot).tolist(),
+        "T_world_robot_estimate": first.T_world_robot.tolist(),
+    }
+    doc["joints"] = first.joints.to_json()
+    if truth is not None:
+        doc["target"] = {
+            "position_world_m": list(truth.target_position_world_m),
+            **header.get("target_info", {}),
+        }
+    doc.pop("target_info", None)
+    cams = {}
+    for side, f in frames.items():
+        c: dict[str, Any] = {
+            "image": f"{side}.png",
+            "width": f.intrinsics.width,
+            "height": f.intrinsics.height,
+            "K": f.intrinsics.K.tolist(),
+            "dist": list(f.intrinsics.dist),
+            "focal_mm": f.intrinsics.focal_mm,
+            "pixel_um": f.intrinsics.pixel_m * 1e6,
+            "stamp_s": f.stamp_s,
+            "T_robot_cam": f.T_robot_cam.tolist(),
+        }
+        if f.truth is not None:
+            c["T_world_cam"] = f.truth.T_world_cam.tolist()
+            c["target"] = _truth_json(f.truth.target)
+            if f.truth.mask is not None:
+                c["mask"] = f"{side}_mask.png"
+            if f.truth.depth_m is not None:
+                c["depth"] = f"{side}_depth.png"
+        else:
+            c["T_world_cam"] = (f.T_world_robot @ f.T_robot_cam).tolist()
+        cams[side] = c
+    doc["cameras"] = cams
+    if state is not None:
+        doc["state"] = {"velocities": state.velocities, "settled": state.settled}
+    return doc
+
+
+_FLAT_LIST = re.compile(r"\[[^\[\]{}]*\]")
+
+
+def dumps_compact(doc: Any) -> str:
+    """JSON with one level of indentation per table but every list of numbers on one line."""
+    text = json.dumps(doc, indent=1)
+    return _FLAT_LIST.sub(lambda m: " ".join(m.group(0).split()), text)
+
+
+def _encode_png(img: np.ndarray) -> bytes:
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise OSError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_capture(
+    out_dir: str | Path,
+    frames: dict[str, Frame],
+    header: dict[str, Any],
+    state: RigState | None = None,
+) -> Path:
+    """Write one capture into `out_dir` (created if needed); returns capture.json's path.
+
+    Every file is first written under a temporary name in `out_dir`, then all are moved into
+    place, capture.json last, so readers never see a capture.json whose files are missing.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    blobs: dict[str, bytes] = {}
+    for side, f in frames.items():
+        blobs[f"{side}.png"] = _encode_png(f.image)
+        if f.truth is not None and f.truth.mask is not None:
+            blobs[f"{side}_mask.png"] = _encode_png(f.truth.mask.astype(np.uint8) * 255)
+        if f.truth is not None and f.truth.depth_m is not None:
+            blobs[f"{side}_depth.png"] = _encode_png(depth_to_png16(f.truth.depth_m))
+    doc = capture_json(frames, header, state)
+    blobs["capture.json"] = (dumps_compact(doc) + "\n").encode()
+    tmp_names = {}
+    try:
+        for name, data in blobs.items():
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=out)
+            tmp_names[name] = tmp
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+            os.chmod(tmp, 0o666 & ~_UMASK)
+        for name in [n for n in blobs if n != "capture.json"] + ["capture.json"]:
+            os.replace(tmp_names.pop(name), out / name)
+    finally:
+        for tmp in tmp_names.values():
+            Path(tmp).unlink(missing_ok=True)
+    return out / "capture.json"
+
+
+def _read_png(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        raise CaptureError(f"cannot read image {path}")
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    return img
+
+
+def read_capture(cap_dir: str | Path, with_truth: bool = True) -> Capture:
+    """Read a capture directory back into frames (truth restored only if `with_truth`)."""
+    d = Path(cap_dir)
+    path = d / "capture.json"
+    if not path.is_file():
+        raise CaptureError(f"{d} is not a capture directory: it has no capture.json")
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CaptureError(f"{path}: not valid JSON: {exc}") from None
+    if doc.get("schema") != SCHEMA:
+        raise CaptureError(f"{path}: schema is {doc.get('schema')!r}, expected {SCHEMA!r}")
+    try:
+        joints = JointState.from_json(doc["joints"])
+        T_est = np.array(doc["robot"].get("T_world_robot_estimate", doc["robot"]["T_world_robot"]))
+        frames = {}
+        for side, c in doc["cameras"].items():
+            K = np.array(c["K"], float)
+            intr = Intrinsics(
+                width=int(c["width"]),
+                height=int(c["height"]),
+                fx=K[0, 0],
+                fy=K[1, 1],
+                cx=K[0, 2],
+                cy=K[1, 2],
+                focal_mm=float(c.get("focal_mm", joints.focal_mm(side))),
+                pixel_m=float(c.get("pixel_um", 0.0)) * 1e-6,
+                dist=tuple(c.get("dist", [0.0] * 5)),
+            )
+            image = _read_png(d / c["image"])
+            if image.shape[:2] != (intr.height, intr.width):
+                raise CaptureError(
+                    f"{d / c['image']} is {image.shape[1]}x{image.shape[0]}, capture.json says "
+                    f"{intr.width}x{intr.height}"
+                )
+            truth = None
+            if with_truth and "target" in c:
+                mask = _read_png(d / c["mask"]) > 0 if "mask" in c else None
+                depth = png16_to_depth(_read_png(d / c["depth"])) if "depth" in c else None
+                truth = FrameTruth(
+                    T_world_robot=np.array(doc["robot"]["T_world_robot"]),
+                    T_world_cam=np.array(c["T_world_cam"]),
+                    target=_truth_from_json(c["target"]),
+                    target_position_world_m=tuple(doc["target"]["position_world_m"]),
+                    mask=mask,
+                    depth_m=depth,
+                )
+            frames[side] = Frame(
+                image=image,
+                camera=side,
+                stamp_s=float(c.get("stamp_s", doc["stamp_s"])),
+                joints=joints,
+                intrinsics=intr,
+                T_robot_cam=np.array(c["T_robot_cam"]),
+                T_world_robot=T_est,
+                truth=truth,
+            )
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, CaptureError):
+            raise
+        raise CaptureError(
+            f"{path}: malformed capture.json ({type(exc).__name__}: {exc})"
+        ) from None
+    state = None
+    if "state" in doc:
+        state = RigState(
+            stamp_s=float(doc["stamp_s"]),
+            positions=joints,
+            velocities={k: float(v) for k, v in doc["state"]["velocities"].items()},
+            settled={k: bool(v) for k, v in doc["state"]["settled"].items()},
+        )
+    header = {k: doc[k] for k in ("scene", "backend", "seed") if k in doc}
+    return Capture(header=header, frames=frames, state=state)
