@@ -109,7 +109,7 @@ def capture_json(
             "K": f.intrinsics.K.tolist(),
             "dist": list(f.intrinsics.dist),
             "focal_mm": f.intrinsics.focal_mm,
-            "pixel_um": f.intrinsics.pixel_m * 1e6,
+            "pixel_size_m": f.intrinsics.pixel_m,
             "stamp_s": f.stamp_s,
             "T_robot_cam": f.T_robot_cam.tolist(),
         }
@@ -220,7 +220,7 @@ def read_capture(cap_dir: str | Path, with_truth: bool = True) -> Capture:
                 cx=K[0, 2],
                 cy=K[1, 2],
                 focal_mm=float(c.get("focal_mm", joints.focal_mm(side))),
-                pixel_m=float(c.get("pixel_um", 0.0)) * 1e-6,
+                pixel_m=float(c.get("pixel_size_m", 0.0)),
                 dist=tuple(c.get("dist", [0.0] * 5)),
             )
             image = _read_png(d / c["image"])

@@ -8,6 +8,7 @@ draw. The same (scene, seed) always compiles to the same geometry. World frame R
 
 from __future__ import annotations
 
+import difflib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -143,7 +144,9 @@ class _Table:
         self.used.add(key)
         if key not in self.data:
             if default is ...:
-                raise self.err(key, "is missing")
+                close = difflib.get_close_matches(key, [str(k) for k in self.data], n=1)
+                hint = f" (found {close[0]!r}: misspelt?)" if close else ""
+                raise self.err(key, f"is missing{hint}")
             return default
         return self.data[key]
 
