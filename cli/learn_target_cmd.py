@@ -1,0 +1,103 @@
+"""`chameleon learn-target`: learn the perception's target model from rendered examples.
+
+Renders views of the built-in scenes with the target at random places ahead of the robot
+(pyrender, masks from the simulator), or reads capture directories that have masks, and
+writes the colour model (schema chameleon.target_model/1) that `chameleon perceive` and
+`perception.pipeline.Perception` load. The packaged model was made with the defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from cli.main import CliError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "learn-target",
+        help="learn the target model from rendered frames (or capture directories with masks)",
+        description=(
+            "Learn the colour model of the target from example images and their target "
+            "masks: rendered views of --scenes, plus any capture directories given."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("captures", nargs="*", help="capture directories with *_mask.png")
+    p.add_argument("--scenes", default="flat,sand", help="scenes to render examples of")
+    p.add_argument("--views", type=int, default=12, help="rendered stereo views per scene")
+    p.add_argument("--seed", type=int, default=1000, help="seed of the rendered examples")
+    p.add_argument("--resolution", default="320x240", help="sensor mode of the renders")
+    p.add_argument("--out", default=None, help="model file (default: the packaged model)")
+    p.set_defaults(func=run)
+
+
+def rendered_examples(
+    scene: str, seed: int, n_views: int, resolution: str = "320x240"
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(image, mask) pairs of both cameras for `n_views` random views with the target."""
+    from hw.interface import TruthRequest
+    from synth.sim_rig import SimRig
+
+    rng = np.random.default_rng([seed, 3])
+    rig = SimRig(scene=scene, resolution=resolution, seed=seed, backend="pyrender")
+    hf = rig.scene.terrain
+    r_t = rig.scene.target.size_m / 2
+    out = []
+    try:
+        for _ in range(n_views):
+            d, az = rng.uniform(2.0, 12.0), rng.uniform(-0.5, 0.5)
+            x, y = d * math.cos(az), d * math.sin(az)
+            z = float(hf.height_at(x, y)) + r_t
+            rig.set_target((x, y, z))
+            pan = math.atan2(-y, x) + math.radians(rng.uniform(-12, 12))
+            tilt = math.atan2(z - 0.5, d) + math.radians(rng.uniform(-8, 8))
+            rig.command(
+                {
+                    "left_pan_rad": pan,
+                    "right_pan_rad": pan,
+                    "left_tilt_rad": tilt,
+                    "right_tilt_rad": tilt,
+                }
+            )
+            rig.wait_settled(timeout_s=30.0)
+            for f in rig.capture(truth=TruthRequest(mask=True)).values():
+                out.append((f.image, f.truth.mask))
+    finally:
+        rig.close()
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from perception.target_model import DEFAULT_MODEL_PATH, learn_target_model
+    from synth.capture_io import CaptureError, read_capture
+
+    examples = []
+    for i, scene in enumerate(s for s in args.scenes.split(",") if s):
+        examples += rendered_examples(scene, args.seed + i, args.views, args.resolution)
+    for d in args.captures:
+        try:
+            cap = read_capture(d, with_truth=True)
+        except CaptureError as exc:
+            raise CliError(str(exc)) from None
+        for side, f in cap.frames.items():
+            if f.truth is None or f.truth.mask is None:
+                raise CliError(f"{d}: camera {side} has no target mask; render it with masks")
+            examples.append((f.image, f.truth.mask))
+    if not examples:
+        raise CliError("no examples: give --scenes to render or capture directories")
+    try:
+        model = learn_target_model(examples)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    out = Path(args.out) if args.out else DEFAULT_MODEL_PATH
+    model.save(out)
+    print(
+        f"learned from {len(examples)} images ({model.n_target_px} target px, "
+        f"{model.n_background_px} background px); wrote {out}"
+    )
+    return 0

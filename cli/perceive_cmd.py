@@ -1,0 +1,97 @@
+"""`chameleon perceive DIR`: the perception pipeline on a capture directory.
+
+Reads DIR/capture.json (schema chameleon.capture/1, as `chameleon render`, a dataset or a
+hardware recording writes it) and the images it names, ignores any ground truth in it,
+and writes DIR/perception.json (schema chameleon.perception/1)::
+
+    {"schema": "chameleon.perception/1", "model": ..., "cameras": {
+        "left": {"detected": ., "center_px": [u, v], "bearing_deg": {"azimuth": .,
+                 "elevation": .}, "confidence": ., "bbox_px": [x0, y0, x1, y1],
+                 "range_mono_m": ., "focus_rank": ., "foci_px": [[u, v, saliency], ...]},
+        "right": {...}},
+     "stereo": {"range_m": ., "position_robot_m": [x, y, z], "bearing_deg": {...}}}
+
+Bearings are from each camera's optical centre in the robot's axes (azimuth right +,
+elevation up +); the stereo range is from the midpoint of the two optical centres and
+`stereo` is present only when both eyes see the target. Fields of an undetected camera
+are null.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from cli.main import CliError
+
+SCHEMA = "chameleon.perception/1"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "perceive",
+        help="find the target in a capture directory and write DIR/perception.json",
+        description=(
+            "Run saliency, recognition, bearing and stereo on DIR/left.png and right.png "
+            "with the joint state and intrinsics of DIR/capture.json (any ground truth in "
+            "it is ignored) and write DIR/perception.json."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("dir", help="capture directory (with capture.json)")
+    p.add_argument(
+        "--model", default=None, help="target model JSON (default: the packaged red target)"
+    )
+    p.add_argument("--out", default=None, help="output file (default DIR/perception.json)")
+    p.set_defaults(func=run)
+
+
+def perceive_capture(cap_dir: str | Path, model_path: str | Path | None = None) -> dict:
+    """The perception.json document of one capture directory (truth never read)."""
+    from perception.pipeline import Perception
+    from perception.target_model import DEFAULT_MODEL_PATH, TargetModel
+    from synth.capture_io import CaptureError, read_capture
+
+    try:
+        cap = read_capture(cap_dir, with_truth=False)
+    except CaptureError as exc:
+        raise CliError(str(exc)) from None
+    mp = Path(model_path) if model_path is not None else DEFAULT_MODEL_PATH
+    try:
+        model = TargetModel.load(mp)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    perc = Perception(model=model)
+    frames = {side: f.without_truth() for side, f in cap.frames.items()}
+    dets = {side: perc.detect(f) for side, f in frames.items()}
+    doc: dict = {
+        "schema": SCHEMA,
+        "model": str(mp),
+        "cameras": {side: d.to_json() for side, d in dets.items()},
+    }
+    if "left" in dets and "right" in dets:
+        st = perc.stereo(frames["left"], dets["left"], frames["right"], dets["right"])
+        if st is not None:
+            doc["stereo"] = st.to_json()
+    return doc
+
+
+def run(args: argparse.Namespace) -> int:
+    doc = perceive_capture(args.dir, args.model)
+    out = Path(args.out) if args.out else Path(args.dir) / "perception.json"
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    for side, c in doc["cameras"].items():
+        if c["detected"]:
+            b = c["bearing_deg"]
+            print(
+                f"{side}: target at ({c['center_px'][0]:.1f}, {c['center_px'][1]:.1f}) px, "
+                f"azimuth {b['azimuth']:.2f} deg, elevation {b['elevation']:.2f} deg, "
+                f"confidence {c['confidence']:.2f}"
+            )
+        else:
+            print(f"{side}: no target")
+    if "stereo" in doc:
+        print(f"stereo: range {doc['stereo']['range_m']:.3f} m")
+    print(f"wrote {out}")
+    return 0

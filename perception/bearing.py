@@ -1,0 +1,102 @@
+"""From pixels to directions and distances in the robot frame.
+
+- `pixel_bearing`: (u, v) in one frame plus that frame's `T_robot_cam` and intrinsics
+  (both valid at exposure) -> azimuth (right +) and elevation (up +) of the target seen
+  from that camera's optical centre, in the robot's axes: the paper's "PTZ rotation
+  equation", `hw.kinematics.pixel_to_bearing`, after removing lens distortion.
+- `stereo_point`: both eyes' (u, v) -> the 3-D point in the robot frame by linear
+  triangulation (`cv2.triangulatePoints`, float64) with each camera's projection matrix
+  ``K [R | t]`` of ``T_cam_robot``.
+- `ground_point`: one eye only: the ray through the bottom of the target's region meets
+  the ground plane (robot z = 0, the plane of the wheels); the target's centre is taken
+  straight above that contact point on the ray through its centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hw.kinematics import pixel_ray_robot, pixel_to_bearing
+from hw.optics import Intrinsics
+from hw.transforms import invert_T
+
+
+@dataclass(frozen=True)
+class Bearing:
+    azimuth_rad: float
+    elevation_rad: float
+
+    def to_json(self) -> dict[str, float]:
+        return {
+            "azimuth": math.degrees(self.azimuth_rad),
+            "elevation": math.degrees(self.elevation_rad),
+        }
+
+
+def undistort_px(uv: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Nx2 distorted pixels -> Nx2 ideal pinhole pixels (identity without distortion)."""
+    uv = np.atleast_2d(np.asarray(uv, np.float64))
+    if not any(intr.dist):
+        return uv
+    pts = cv2.undistortPoints(uv.reshape(-1, 1, 2), intr.K, np.asarray(intr.dist), P=intr.K)
+    return pts.reshape(-1, 2)
+
+
+def pixel_bearing(uv: tuple[float, float], T_robot_cam: np.ndarray, intr: Intrinsics) -> Bearing:
+    """Bearing (robot axes, from the optical centre) of pixel `uv` (OpenCV convention)."""
+    az, el = pixel_to_bearing(undistort_px(uv, intr), T_robot_cam, intr)
+    return Bearing(float(az[0]), float(el[0]))
+
+
+def projection_matrix(T_robot_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """3x4 float64 P = K [R | t] mapping robot-frame points to pixels."""
+    T_cam_robot = invert_T(T_robot_cam)
+    return intr.K @ T_cam_robot[:3, :]
+
+
+def stereo_point(
+    uv_left: tuple[float, float],
+    uv_right: tuple[float, float],
+    T_robot_left: np.ndarray,
+    T_robot_right: np.ndarray,
+    intr_left: Intrinsics,
+    intr_right: Intrinsics,
+) -> np.ndarray:
+    """Triangulated robot-frame point (3,) of a pixel pair (metres)."""
+    pl = undistort_px(uv_left, intr_left).T.astype(np.float64)
+    pr = undistort_px(uv_right, intr_right).T.astype(np.float64)
+    X = cv2.triangulatePoints(
+        projection_matrix(T_robot_left, intr_left),
+        projection_matrix(T_robot_right, intr_right),
+        pl,
+        pr,
+    )
+    return (X[:3, 0] / X[3, 0]).astype(np.float64)
+
+
+def ground_point(
+    uv_center: tuple[float, float],
+    uv_bottom: tuple[float, float],
+    T_robot_cam: np.ndarray,
+    intr: Intrinsics,
+    ground_z_m: float = 0.0,
+) -> np.ndarray | None:
+    """Monocular target centre (robot frame, m) from the ground under it, or None when the
+    ray through the region's bottom does not meet the ground ahead of the camera."""
+    o, d = pixel_ray_robot(undistort_px(uv_bottom, intr), T_robot_cam, intr)
+    d = d[0]
+    if d[2] >= -1e-6:
+        return None
+    t = (ground_z_m - o[2]) / d[2]
+    contact = o + t * d
+    horiz = float(np.hypot(contact[0] - o[0], contact[1] - o[1]))
+    _, dc = pixel_ray_robot(undistort_px(uv_center, intr), T_robot_cam, intr)
+    dc = dc[0]
+    dc_h = float(np.hypot(dc[0], dc[1]))
+    if dc_h < 1e-9:
+        return None
+    return o + dc * (horiz / dc_h)

@@ -1,0 +1,243 @@
+"""The per-frame perception pipeline on `hw.interface.Frame` objects.
+
+Search frame (the paper's recognition stage):
+
+1. bottom-up attention: the Itti-Koch saliency map and Cheng's HC saliency (computed at
+   most 320 px wide: it is a global colour statistic), each scaled to [0, 1], averaged on
+   the Itti map's grid;
+2. winner-take-all with inhibition of return ranks the attention foci;
+3. the pre-learned target model marks target-coloured pixel regions; the first focus
+   (in rank order) with an accepted region within its focus radius names the target. No
+   accepted region near any focus: no target;
+4. SLIC superpixels around that region refine its extent and centre;
+5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range from
+   the ground under the region.
+
+Stereo: both eyes' detections triangulate to a robot-frame point and a range from the
+midpoint of the two optical centres. Tracking: a colour particle filter per camera,
+started from a detection.
+
+Perception reads `frame.image`, `frame.intrinsics`, `frame.T_robot_cam` and
+`frame.joints` only: never `frame.truth`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from hw.interface import Frame
+from perception.attention import Focus, winner_take_all
+from perception.bearing import Bearing, ground_point, pixel_bearing, stereo_point
+from perception.hc_saliency import hc_saliency
+from perception.itti_saliency import itti_saliency
+from perception.superpixels import refine_region
+from perception.target_model import TargetModel
+from perception.tracker import ColourParticleFilter, TrackerConfig, TrackState
+
+HC_MAX_WIDTH = 320
+
+
+@dataclass(frozen=True)
+class Detection:
+    """What one search frame shows: the target (or not), where, and how sure."""
+
+    camera: str
+    detected: bool
+    confidence: float
+    center_px: tuple[float, float] | None = None
+    bbox_px: tuple[int, int, int, int] | None = None
+    bearing: Bearing | None = None
+    range_mono_m: float | None = None
+    #: rank of the attention focus that found the target (None: not found)
+    focus_rank: int | None = None
+    foci: tuple[Focus, ...] = field(default=(), compare=False)
+
+    def to_json(self) -> dict:
+        """perception.json form: degrees at the edge; null fields when nothing was found."""
+        found = self.detected
+        return {
+            "detected": found,
+            "center_px": [self.center_px[0], self.center_px[1]] if found else None,
+            "bearing_deg": self.bearing.to_json() if found else None,
+            "confidence": self.confidence,
+            "bbox_px": list(self.bbox_px) if found else None,
+            "range_mono_m": self.range_mono_m,
+            "focus_rank": self.focus_rank,
+            "foci_px": [[f.u, f.v, f.saliency] for f in self.foci],
+        }
+
+
+@dataclass(frozen=True)
+class StereoResult:
+    """Triangulated target: robot-frame position (m) and range from the eyes' midpoint (m)."""
+
+    position_robot_m: tuple[float, float, float]
+    range_m: float
+    bearing: Bearing
+
+    def to_json(self) -> dict:
+        return {
+            "range_m": self.range_m,
+            "position_robot_m": list(self.position_robot_m),
+            "bearing_deg": self.bearing.to_json(),
+        }
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """One tracking frame: centre (u, v) px, bearing, match quality, lost flag."""
+
+    camera: str
+    center_px: tuple[float, float]
+    bearing: Bearing
+    state: TrackState
+
+    @property
+    def lost(self) -> bool:
+        return self.state.lost
+
+
+class Perception:
+    """Search, recognise, measure and track the target in rig frames."""
+
+    def __init__(
+        self,
+        model: TargetModel | None = None,
+        n_foci: int = 6,
+        seed: int = 0,
+        tracker_config: TrackerConfig | None = None,
+    ):
+        self.model = model if model is not None else TargetModel.load()
+        self.n_foci = n_foci
+        self.seed = seed
+        self.tracker_config = tracker_config
+        self._trackers: dict[str, ColourParticleFilter] = {}
+
+    # -- attention ------------------------------------------------------------------
+    def saliency(self, rgb: np.ndarray) -> np.ndarray:
+        """Bottom-up saliency (Itti-Koch + HC averaged) on the Itti map grid, in [0, 1]."""
+        s_itti = itti_saliency(rgb)
+        small = rgb
+        if rgb.shape[1] > HC_MAX_WIDTH:
+            f = HC_MAX_WIDTH / rgb.shape[1]
+            small = cv2.resize(rgb, None, fx=f, fy=f, interpolation=cv2.INTER_AREA)
+        s_hc = cv2.resize(hc_saliency(small), s_itti.shape[::-1], interpolation=cv2.INTER_AREA)
+        return (s_itti + s_hc) * np.float32(0.5)
+
+    def foci(self, rgb: np.ndarray) -> list[Focus]:
+        return winner_take_all(self.saliency(rgb), rgb.shape[:2], n_foci=self.n_foci)
+
+    # -- search -----------------------------------------------------------------------
+    def detect(self, frame: Frame) -> Detection:
+        """Look for the target in one search frame."""
+        rgb = _check_image(frame.image)
+        foci = self.foci(rgb)
+        llr = self.model.pixel_llr(rgb)
+        _, regions = self.model.regions(llr)
+        accepted = [r for r in regions if self.model.accepts(r)]
+        radius = rgb.shape[1] / 12.0
+        for f in foci:
+            near = [r for r in accepted if _box_distance(r.bbox, f.u, f.v) <= radius]
+            if not near:
+                continue
+            best = max(near, key=self.model.confidence)
+            ref = refine_region(rgb, llr > self.model.pixel_llr_min, best.bbox)
+            if ref is None:
+                continue
+            bearing = pixel_bearing(ref.center_px, frame.T_robot_cam, frame.intrinsics)
+            bottom = (ref.center_px[0], float(ref.bbox[3]) + 0.5)
+            gp = ground_point(ref.center_px, bottom, frame.T_robot_cam, frame.intrinsics)
+            rng = None
+            if gp is not None:
+                rng = float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3]))
+            return Detection(
+                camera=frame.camera,
+                detected=True,
+                confidence=self.model.confidence(best),
+                center_px=ref.center_px,
+                bbox_px=ref.bbox,
+                bearing=bearing,
+                range_mono_m=rng,
+                focus_rank=f.rank,
+                foci=tuple(foci),
+            )
+        return Detection(camera=frame.camera, detected=False, confidence=0.0, foci=tuple(foci))
+
+    # -- stereo -----------------------------------------------------------------------
+    def stereo(
+        self, left: Frame, det_left: Detection, right: Frame, det_right: Detection
+    ) -> StereoResult | None:
+        """Triangulate when both eyes see the target; None otherwise."""
+        if not (det_left.detected and det_right.detected):
+            return None
+        return self.stereo_from_px(left, det_left.center_px, right, det_right.center_px)
+
+    @staticmethod
+    def stereo_from_px(
+        left: Frame, uv_left: tuple[float, float], right: Frame, uv_right: tuple[float, float]
+    ) -> StereoResult | None:
+        P = stereo_point(
+            uv_left,
+            uv_right,
+            left.T_robot_cam,
+            right.T_robot_cam,
+            left.intrinsics,
+            right.intrinsics,
+        )
+        mid = 0.5 * (left.T_robot_cam[:3, 3] + right.T_robot_cam[:3, 3])
+        d = P - mid
+        # in front of both cameras?
+        for fr in (left, right):
+            if (P - fr.T_robot_cam[:3, 3]) @ fr.T_robot_cam[:3, 2] <= 0:
+                return None
+        az = math.atan2(-d[1], d[0])
+        el = math.atan2(d[2], math.hypot(d[0], d[1]))
+        return StereoResult(
+            position_robot_m=(float(P[0]), float(P[1]), float(P[2])),
+            range_m=float(np.linalg.norm(d)),
+            bearing=Bearing(az, el),
+        )
+
+    # -- tracking ---------------------------------------------------------------------
+    def start_tracking(self, frame: Frame, center_px: tuple[float, float], bbox_px) -> None:
+        """Start (or restart) the particle filter of `frame.camera` on a detected target."""
+        x0, y0, x1, y1 = bbox_px
+        half = (max(3.0, 0.5 * (x1 - x0 + 1) + 1.0), max(3.0, 0.5 * (y1 - y0 + 1) + 1.0))
+        seed = self.seed + (0 if frame.camera == "left" else 1)
+        self._trackers[frame.camera] = ColourParticleFilter(
+            _check_image(frame.image), center_px, half, seed=seed, config=self.tracker_config
+        )
+
+    def track(self, frame: Frame) -> TrackResult:
+        """One tracking step for `frame.camera` (start_tracking first)."""
+        pf = self._trackers.get(frame.camera)
+        if pf is None:
+            raise RuntimeError(
+                f"no tracker for camera {frame.camera!r}; call start_tracking() with a detection"
+            )
+        st = pf.step(_check_image(frame.image))
+        return TrackResult(
+            camera=frame.camera,
+            center_px=st.center_px,
+            bearing=pixel_bearing(st.center_px, frame.T_robot_cam, frame.intrinsics),
+            state=st,
+        )
+
+
+def _box_distance(bbox: tuple[int, int, int, int], u: float, v: float) -> float:
+    x0, y0, x1, y1 = bbox
+    dx = max(x0 - u, 0.0, u - x1)
+    dy = max(y0 - v, 0.0, v - y1)
+    return math.hypot(dx, dy)
+
+
+def _check_image(img: np.ndarray) -> np.ndarray:
+    if not (isinstance(img, np.ndarray) and img.ndim == 3 and img.shape[2] == 3):
+        raise ValueError(f"frame.image must be HxWx3 uint8 RGB, got {getattr(img, 'shape', img)}")
+    if img.dtype != np.uint8:
+        raise ValueError(f"frame.image must be uint8 RGB, got dtype {img.dtype}")
+    return img

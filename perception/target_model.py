@@ -1,0 +1,208 @@
+"""The pre-learned target model: a colour likelihood ratio learned from example frames.
+
+Learning takes images with the target's mask (the simulator's renders give them) and
+counts, in a hue-saturation histogram (HSV; 30 hue x 8 saturation bins, plus one bin for
+pixels too dark to have a reliable hue), how often each colour occurs on the target and
+on everything else. Each bin's log-likelihood ratio ``log P(colour | target) /
+P(colour | background)`` is the model. Applied to an image, it marks target-like pixels;
+a connected region of them is the target only if it is big enough (``min_area_px``) and
+its mean ratio is high enough (``region_llr_min``), so with no target in view the model
+answers "no target" instead of naming the most salient rock.
+
+The model is saved to and loaded from a small JSON file (schema
+``chameleon.target_model/1``). `DEFAULT_MODEL_PATH` is the model shipped with the
+package, learned from rendered frames of the flat and sand scenes.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+SCHEMA = "chameleon.target_model/1"
+H_BINS = 30
+S_BINS = 8
+V_MIN = 40
+N_BINS = H_BINS * S_BINS + 1
+DARK_BIN = N_BINS - 1
+DEFAULT_MODEL_PATH = Path(__file__).with_name("models") / "red_target.json"
+
+
+def colour_bins(rgb: np.ndarray) -> np.ndarray:
+    """HxW int32 bin index of every pixel of an HxWx3 uint8 RGB image."""
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    h = hsv[..., 0].astype(np.int32) * H_BINS // 180
+    s = hsv[..., 1].astype(np.int32) * S_BINS >> 8
+    idx = h * S_BINS + s
+    idx[hsv[..., 2] < V_MIN] = DARK_BIN
+    return idx
+
+
+@dataclass(frozen=True)
+class Region:
+    """A connected target-like region: pixel count, mean LLR, centroid (u, v), bbox, mask."""
+
+    area_px: int
+    mean_llr: float
+    centroid: tuple[float, float]
+    bbox: tuple[int, int, int, int]
+    label: int
+
+
+@dataclass
+class TargetModel:
+    """Per-bin log-likelihood ratios and the region decision thresholds."""
+
+    llr: np.ndarray
+    min_area_px: int = 12
+    region_llr_min: float = 2.0
+    pixel_llr_min: float = 0.0
+    n_target_px: int = 0
+    n_background_px: int = 0
+
+    def pixel_llr(self, rgb: np.ndarray) -> np.ndarray:
+        """HxW float32 LLR of every pixel."""
+        return self.llr.astype(np.float32)[colour_bins(rgb)]
+
+    def regions(
+        self, llr_map: np.ndarray, min_area_px: int | None = None
+    ) -> tuple[np.ndarray, list[Region]]:
+        """Connected target-like regions (8-connected, LLR > pixel_llr_min) of an LLR map,
+        of at least `min_area_px` pixels (default the model's own minimum).
+
+        Returns the label image and the regions, largest first.
+        """
+        if min_area_px is None:
+            min_area_px = self.min_area_px
+        binary = (llr_map > self.pixel_llr_min).astype(np.uint8)
+        n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+        if n <= 1:
+            return labels, []
+        sums = np.bincount(labels.ravel(), llr_map.ravel(), minlength=n)
+        out = []
+        big = np.flatnonzero(stats[:, cv2.CC_STAT_AREA] >= min_area_px)
+        for i in big[big > 0]:
+            x, y, w, h, a = (int(t) for t in stats[i])
+            out.append(
+                Region(
+                    area_px=a,
+                    mean_llr=float(sums[i] / a),
+                    centroid=(float(cents[i][0]), float(cents[i][1])),
+                    bbox=(x, y, x + w - 1, y + h - 1),
+                    label=int(i),
+                )
+            )
+        out.sort(key=lambda r: -r.area_px)
+        return labels, out
+
+    def accepts(self, region: Region) -> bool:
+        """Is this region the target (big and target-coloured enough)?"""
+        return region.area_px >= self.min_area_px and region.mean_llr >= self.region_llr_min
+
+    def confidence(self, region: Region) -> float:
+        """Confidence in [0, 1): colour evidence times a saturating size term."""
+        colour = 1.0 / (1.0 + np.exp(-(region.mean_llr - self.region_llr_min)))
+        size = 1.0 - np.exp(-region.area_px / max(self.min_area_px, 1))
+        return float(colour * size)
+
+    def to_json(self) -> dict:
+        return {
+            "schema": SCHEMA,
+            "h_bins": H_BINS,
+            "s_bins": S_BINS,
+            "v_min": V_MIN,
+            "llr": [round(float(x), 5) for x in self.llr],
+            "min_area_px": self.min_area_px,
+            "region_llr_min": self.region_llr_min,
+            "pixel_llr_min": self.pixel_llr_min,
+            "n_target_px": self.n_target_px,
+            "n_background_px": self.n_background_px,
+        }
+
+    def save(self, path: str | Path) -> None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(self.to_json(), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path: str | Path = DEFAULT_MODEL_PATH) -> TargetModel:
+        p = Path(path)
+        try:
+            d = json.loads(p.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"cannot read target model {p}: {exc}") from None
+        if d.get("schema") != SCHEMA:
+            raise ValueError(f"{p}: schema is {d.get('schema')!r}, expected {SCHEMA!r}")
+        if (d["h_bins"], d["s_bins"], d["v_min"]) != (H_BINS, S_BINS, V_MIN):
+            raise ValueError(
+                f"{p}: bins {d['h_bins']}x{d['s_bins']} v_min {d['v_min']} do not match this "
+                f"code's {H_BINS}x{S_BINS} v_min {V_MIN}; learn the model again"
+            )
+        llr = np.asarray(d["llr"], np.float64)
+        if llr.shape != (N_BINS,):
+            raise ValueError(f"{p}: llr has {llr.size} bins, expected {N_BINS}")
+        return cls(
+            llr=llr,
+            min_area_px=int(d["min_area_px"]),
+            region_llr_min=float(d["region_llr_min"]),
+            pixel_llr_min=float(d["pixel_llr_min"]),
+            n_target_px=int(d["n_target_px"]),
+            n_background_px=int(d["n_background_px"]),
+        )
+
+
+def _smooth_hs(p: np.ndarray) -> np.ndarray:
+    """Blur a histogram with [1/4, 1/2, 1/4] along saturation and (circularly) along hue;
+    the dark bin stays as it is."""
+    hs = p[:DARK_BIN].reshape(H_BINS, S_BINS)
+    hs = 0.5 * hs + 0.25 * (np.roll(hs, 1, 0) + np.roll(hs, -1, 0))
+    padded = np.pad(hs, ((0, 0), (1, 1)), mode="edge")
+    hs = 0.5 * hs + 0.25 * (padded[:, :-2] + padded[:, 2:])
+    out = p.copy()
+    out[:DARK_BIN] = hs.ravel()
+    return out / out.sum()
+
+
+def learn_target_model(
+    examples: Iterable[tuple[np.ndarray, np.ndarray]],
+    floor: float = 1e-4,
+    erode_px: int = 1,
+) -> TargetModel:
+    """Learn from (HxWx3 uint8 RGB image, HxW bool target mask) pairs.
+
+    The mask is eroded by `erode_px` for the target histogram and dilated by as much for
+    the background one, so mixed edge pixels teach neither. The target's histogram is
+    smoothed over neighbouring hue and saturation bins (it generalises to slightly other
+    lighting); `floor` is the probability floor of every bin of both classes.
+    """
+    h_t = np.zeros(N_BINS)
+    h_b = np.zeros(N_BINS)
+    k = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8)
+    n = 0
+    for rgb, mask in examples:
+        if mask.shape != rgb.shape[:2]:
+            raise ValueError(f"mask shape {mask.shape} does not match image {rgb.shape[:2]}")
+        m = mask.astype(np.uint8)
+        inner = cv2.erode(m, k) > 0 if erode_px else m > 0
+        outer = cv2.dilate(m, k) > 0 if erode_px else m > 0
+        bins = colour_bins(rgb)
+        h_t += np.bincount(bins[inner], minlength=N_BINS)
+        h_b += np.bincount(bins[~outer], minlength=N_BINS)
+        n += 1
+    if n == 0:
+        raise ValueError("learn_target_model needs at least one (image, mask) example")
+    if h_t.sum() == 0:
+        raise ValueError("the example masks contain no target pixels; render the target in view")
+    p_t = _smooth_hs(h_t / h_t.sum())
+    p_b = h_b / max(h_b.sum(), 1.0)
+    # a colour neither class showed gets ratio 1 (LLR 0, not target-like); `floor` keeps
+    # the ratio finite where only one class showed it
+    p_t = (p_t + floor) / (1.0 + floor * N_BINS)
+    p_b = (p_b + floor) / (1.0 + floor * N_BINS)
+    return TargetModel(
+        llr=np.log(p_t / p_b), n_target_px=int(h_t.sum()), n_background_px=int(h_b.sum())
+    )
