@@ -1,0 +1,170 @@
+"""Static sun-and-sky lighting baked into vertex radiance, with cast sun shadows.
+
+The fast renderer draws unlit (flat) triangles whose vertex colours already hold the
+radiance of a Lambertian surface: ``albedo * (sky.ambient + sun.color * sun.irradiance *
+max(0, n . s) * visible)``, where ``s`` is the unit direction towards the sun and
+``visible`` says whether the sun is seen from the vertex. Visibility is found once, by
+casting a ray from each vertex towards the sun against
+
+- the terrain heightfield (a vectorised march at half a grid cell per step), and
+- the triangles of every caster mesh (parallel rays, so each caster's triangles are
+  projected onto the plane perpendicular to the sun and each point is tested in 2-D,
+  after a bounding-sphere cull).
+
+Units: metres, world frame (x forward, y left, z up). Radiance is linear (1.0 = a white
+Lambertian surface facing the full sun).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.compiled import Heightfield, Sky, Sun
+
+#: a ray must pass this far (m) below the heightfield to count as blocked by it
+TERRAIN_EPS_M = 0.005
+#: a caster triangle must lie this far (m) beyond the point along the ray to block it
+MESH_EPS_M = 0.002
+
+
+@dataclass(frozen=True)
+class Caster:
+    """A mesh that casts sun shadows: world-frame triangles and a bounding sphere (m)."""
+
+    triangles_world: np.ndarray  # Mx3x3
+    centre_world: np.ndarray  # (3,)
+    radius_m: float
+
+    @classmethod
+    def from_mesh(cls, vertices_world: np.ndarray, faces: np.ndarray) -> Caster:
+        v = np.asarray(vertices_world, float)
+        centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        radius = float(np.linalg.norm(v - centre, axis=1).max())
+        return cls(v[np.asarray(faces)], centre, radius)
+
+
+def unit_sun(sun: Sun) -> np.ndarray:
+    """The unit vector towards the sun (world)."""
+    s = np.asarray(sun.direction_world, float)
+    n = np.linalg.norm(s)
+    if not n > 0:
+        raise ValueError(f"sun direction {sun.direction_world} has zero length")
+    return s / n
+
+
+def heightfield_sun_visibility(
+    points_world: np.ndarray, sun_dir: np.ndarray, hf: Heightfield
+) -> np.ndarray:
+    """N bools: True where the ray from the point towards the sun clears the terrain.
+
+    Marches every ray at half a grid cell per step until it rises above the highest
+    terrain point, leaves the grid, or passes TERRAIN_EPS_M below the bilinear surface.
+    """
+    p = np.asarray(points_world, float).reshape(-1, 3)
+    s = np.asarray(sun_dir, float)
+    visible = np.ones(len(p), bool)
+    if s[2] <= 0:
+        return np.zeros(len(p), bool)  # sun at or below the horizon
+    h = hf.heights
+    hmax = float(h.max())
+    if hmax - float(h.min()) < TERRAIN_EPS_M and np.all(p[:, 2] >= hmax - TERRAIN_EPS_M):
+        return visible  # flat ground cannot shade anything on or above it
+    horiz = float(np.hypot(s[0], s[1]))
+    step_m = 0.5 * min(hf.dx, hf.dy)
+    dt = step_m / max(horiz, 1e-6)  # ray length per step: half a cell horizontally
+    ny, nx = h.shape
+    x_lo, x_hi = hf.x0, hf.x0 + (nx - 1) * hf.dx
+    y_lo, y_hi = hf.y0, hf.y0 + (ny - 1) * hf.dy
+    active = np.flatnonzero(p[:, 2] < hmax)
+    t = dt
+    while active.size:
+        q = p[active] + t * s
+        inside = (q[:, 0] >= x_lo) & (q[:, 0] <= x_hi) & (q[:, 1] >= y_lo) & (q[:, 1] <= y_hi)
+        below = q[:, 2] < hf.height_at(q[:, 0], q[:, 1]) - TERRAIN_EPS_M
+        blocked = inside & below
+        visible[active[blocked]] = False
+        keep = inside & ~blocked & (q[:, 2] < hmax)
+        active = active[keep]
+        t += dt
+    return visible
+
+
+def _perpendicular_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a = np.array([1.0, 0.0, 0.0]) if abs(s[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = np.cross(s, a)
+    u /= np.linalg.norm(u)
+    return u, np.cross(s, u)
+
+
+def mesh_sun_visibility(
+    points_world: np.ndarray,
+    sun_dir: np.ndarray,
+    casters: list[Caster],
+    chunk_elems: int = 2_000_000,
+) -> np.ndarray:
+    """N bools: True where no caster triangle lies between the point and the sun."""
+    p = np.asarray(points_world, float).reshape(-1, 3)
+    s = np.asarray(sun_dir, float)
+    u, v = _perpendicular_basis(s)
+    P2 = np.stack([p @ u, p @ v], axis=1)
+    Pt = p @ s
+    visible = np.ones(len(p), bool)
+    for c in casters:
+        c2 = np.array([c.centre_world @ u, c.centre_world @ v])
+        near = np.sum((P2 - c2) ** 2, axis=1) <= c.radius_m**2
+        near &= Pt < c.centre_world @ s + c.radius_m
+        cand = np.flatnonzero(near & visible)
+        if cand.size == 0:
+            continue
+        T = c.triangles_world
+        A2 = np.stack([T[:, :, :] @ u, T[:, :, :] @ v], axis=2)  # Mx3x2
+        At = T @ s  # Mx3
+        e1 = A2[:, 1] - A2[:, 0]
+        e2 = A2[:, 2] - A2[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
+        A0, e1, e2, det, At = A2[ok, 0], e1[ok], e2[ok], det[ok], At[ok]
+        if det.size == 0:
+            continue
+        step = max(1, chunk_elems // det.size)
+        for i in range(0, cand.size, step):
+            idx = cand[i : i + step]
+            d = P2[idx, None, :] - A0[None]  # k x M x 2
+            b1 = (d[..., 0] * e2[None, :, 1] - d[..., 1] * e2[None, :, 0]) / det
+            b2 = (e1[None, :, 0] * d[..., 1] - e1[None, :, 1] * d[..., 0]) / det
+            inside = (b1 >= 0) & (b2 >= 0) & (b1 + b2 <= 1)
+            t_hit = (1 - b1 - b2) * At[None, :, 0] + b1 * At[None, :, 1] + b2 * At[None, :, 2]
+            hit = inside & (t_hit > Pt[idx, None] + MESH_EPS_M)
+            visible[idx[hit.any(axis=1)]] = False
+    return visible
+
+
+def sun_visibility(
+    points_world: np.ndarray, sun_dir: np.ndarray, hf: Heightfield, casters: list[Caster]
+) -> np.ndarray:
+    """N bools: the sun is seen from each point past both terrain and caster meshes."""
+    vis = heightfield_sun_visibility(points_world, sun_dir, hf)
+    idx = np.flatnonzero(vis)
+    if idx.size and casters:
+        vis[idx] = mesh_sun_visibility(np.asarray(points_world)[idx], sun_dir, casters)
+    return vis
+
+
+def lambert_radiance(
+    albedo: np.ndarray,
+    normals_world: np.ndarray,
+    sun: Sun,
+    sky: Sky,
+    sun_fraction: np.ndarray | float = 1.0,
+) -> np.ndarray:
+    """Nx3 linear radiance of Lambertian vertices under sun and uniform sky.
+
+    `sun_fraction` (N or scalar, in [0, 1]) scales the direct term: 0 in full shadow.
+    """
+    n = np.asarray(normals_world, float)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    cos = np.clip(n @ unit_sun(sun), 0.0, None) * np.broadcast_to(sun_fraction, len(n))
+    direct = sun.irradiance * cos[:, None] * np.asarray(sun.color, float)[None, :]
+    return np.asarray(albedo, float) * (np.asarray(sky.ambient, float)[None, :] + direct)

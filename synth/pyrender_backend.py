@@ -1,0 +1,460 @@
+"""The fast backend: pyrender on headless EGL, lighting baked into vertex colours.
+
+Construction bakes the static lighting (``synth.baked_lighting``: Lambert sun term with cast
+sun shadows, plus sky ambient) into the vertex colours of one merged static mesh, so each
+frame is a single unlit (``RenderFlags.FLAT``) pass: on Mesa llvmpipe the default lit shader
+is the slow part. The pyrender scene is built once; frames move only the camera node and
+the target node, and one OffscreenRenderer serves every frame (its framebuffers are rebuilt
+only when the image size changes).
+
+The target only translates, so its Lambert term is baked in its own frame too. Shadows on
+it are approximated: per frame (when it moves) a few points on its sun-facing side are
+tested against the terrain and the static casters, and the target is drawn from one of
+``TARGET_SHADOW_LEVELS`` pre-baked copies whose sun term is scaled by the fraction of
+those points that see the sun. The moving target casts no shadow on the static parts.
+
+Outputs (see synth.backend.RenderOutput):
+- radiance: the colour buffer is floating point (not pyrender's 8-bit one), so the linear
+  radiance keeps its precision for the sensor model, which applies the sRGB curve;
+- mask: free. Static parts and the sky write alpha 1 and the target alpha 0, so the
+  multisample-resolved alpha of the same pass gives the target's visible pixels (depth-
+  tested, so occlusion counts): a pixel belongs to the target when at least half of its
+  samples do;
+- depth: read back and linearised only when asked for.
+
+``lit=True`` renders the same geometry through pyrender's default lit shader instead
+(MetallicRoughness materials with the albedo, a DirectionalLight for the sun, ambient
+light for the sky, no shadows): the peer of the benchmark.
+
+Camera: OpenCV K and optical pose go through ``synth.gl_conventions`` (half-pixel principal
+point shift, OpenCV -> OpenGL camera axes). Lens distortion is not rendered; a non-zero
+``dist`` is refused.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np  # noqa: E402
+import pyrender  # noqa: E402
+from OpenGL import GL  # noqa: E402
+
+from synth.backend import Backend, RenderOutput, RenderView  # noqa: E402
+from synth.baked_lighting import (  # noqa: E402
+    Caster,
+    lambert_radiance,
+    sun_visibility,
+    unit_sun,
+)
+from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart  # noqa: E402
+from synth.gl_conventions import T_world_glcam, gl_principal_point  # noqa: E402
+
+#: materials of ground parts: shaded by the heightfield, never used as mesh casters
+GROUND_MATERIALS = ("ground", "sand", "floor")
+#: number of pre-baked sun fractions for the target (0, 1/(n-1), ..., 1)
+TARGET_SHADOW_LEVELS = 5
+#: colour buffer formats by precision (bits per channel)
+_COLOR_FORMATS = {8: GL.GL_RGBA8, 16: GL.GL_RGBA16F, 32: GL.GL_RGBA32F}
+
+
+class _FloatRenderer(pyrender.Renderer):
+    """pyrender's renderer with a floating-point colour buffer, a chosen MSAA sample count
+    (0 = none), and depth and alpha read back only when `read_depth` / `read_alpha` are set."""
+
+    def __init__(self, width: int, height: int, samples: int, color_format: int):
+        super().__init__(width, height)
+        self.samples = samples
+        self.color_format = color_format
+        self.read_depth = False
+        self.read_alpha = False
+
+    def _configure_main_framebuffer(self):
+        dims = (self.viewport_width, self.viewport_height)
+        if self._main_fb is not None and self._main_fb_dims == dims:
+            return
+        self._delete_main_framebuffer()
+        w, h = dims
+        self._main_cb, self._main_db = GL.glGenRenderbuffers(2)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_cb)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, self.color_format, w, h)
+        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_db)
+        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH_COMPONENT24, w, h)
+        self._main_fb = GL.glGenFramebuffers(1)
+        _attach(self._main_fb, self._main_cb, self._main_db)
+        if self.samples > 0:
+            self._main_cb_ms, self._main_db_ms = GL.glGenRenderbuffers(2)
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_cb_ms)
+            GL.glRenderbufferStorageMultisample(
+                GL.GL_RENDERBUFFER, self.samples, self.color_format, w, h
+            )
+            GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self._main_db_ms)
+            GL.glRenderbufferStorageMultisample(
+                GL.GL_RENDERBUFFER, self.samples, GL.GL_DEPTH_COMPONENT24, w, h
+            )
+            self._main_fb_ms = GL.glGenFramebuffers(1)
+            _attach(self._main_fb_ms, self._main_cb_ms, self._main_db_ms)
+        else:
+            self._main_fb_ms = self._main_fb  # draw straight into the read framebuffer
+        self._main_fb_dims = dims
+
+    def _delete_main_framebuffer(self):
+        fbs = {f for f in (self._main_fb, self._main_fb_ms) if f is not None}
+        rbs = [r for r in (self._main_cb, self._main_db, self._main_cb_ms, self._main_db_ms)]
+        if fbs:
+            GL.glDeleteFramebuffers(len(fbs), list(fbs))
+        rbs = [r for r in rbs if r is not None]
+        if rbs:
+            GL.glDeleteRenderbuffers(len(rbs), rbs)
+        self._main_fb = self._main_cb = self._main_db = None
+        self._main_fb_ms = self._main_cb_ms = self._main_db_ms = None
+        self._main_fb_dims = (None, None)
+
+    def _read_main_framebuffer(self, scene, flags):
+        w, h = self._main_fb_dims
+        if self._main_fb_ms != self._main_fb:
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb_ms)
+            GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self._main_fb)
+            mask = GL.GL_COLOR_BUFFER_BIT | (GL.GL_DEPTH_BUFFER_BIT if self.read_depth else 0)
+            GL.glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, mask, GL.GL_NEAREST)
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self._main_fb)
+        # rows come out top first: the camera flips y (see _CvIntrinsicsCamera)
+        fmt, nch = (GL.GL_RGBA, 4) if self.read_alpha else (GL.GL_RGB, 3)
+        color = _as_array(GL.glReadPixels(0, 0, w, h, fmt, GL.GL_FLOAT), (h, w, nch))
+        depth = None
+        if self.read_depth:
+            d = _as_array(GL.glReadPixels(0, 0, w, h, GL.GL_DEPTH_COMPONENT, GL.GL_FLOAT), (h, w))
+            cam = scene.main_camera_node.camera
+            depth = _linear_depth(d, cam.znear, cam.zfar)
+        return color, depth
+
+
+def _as_array(buf, shape: tuple[int, ...]) -> np.ndarray:
+    """A writable float32 array of `shape` over what glReadPixels returned."""
+    a = np.asarray(buf) if isinstance(buf, np.ndarray) else np.frombuffer(buf, np.float32)
+    a = a.reshape(shape)
+    return a if a.flags.writeable and a.dtype == np.float32 else np.array(a, np.float32)
+
+
+class _CvIntrinsicsCamera(pyrender.IntrinsicsCamera):
+    """pyrender's IntrinsicsCamera with image y flipped in clip space, so that the
+    framebuffer's first row is the image's top row (no flip after read-back). The pixel
+    geometry is unchanged: give it the principal point of gl_principal_point()."""
+
+    def get_projection_matrix(self, width=None, height=None):
+        P = super().get_projection_matrix(width, height)
+        P[1, :] *= -1.0
+        return P
+
+
+def _attach(fb: int, color_rb: int, depth_rb: int) -> None:
+    GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, fb)
+    GL.glFramebufferRenderbuffer(
+        GL.GL_DRAW_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0, GL.GL_RENDERBUFFER, color_rb
+    )
+    GL.glFramebufferRenderbuffer(
+        GL.GL_DRAW_FRAMEBUFFER, GL.GL_DEPTH_ATTACHMENT, GL.GL_RENDERBUFFER, depth_rb
+    )
+    status = GL.glCheckFramebufferStatus(GL.GL_DRAW_FRAMEBUFFER)
+    if status != GL.GL_FRAMEBUFFER_COMPLETE:
+        raise RuntimeError(f"OpenGL framebuffer incomplete (status {status:#x})")
+
+
+def _linear_depth(d_window: np.ndarray, znear: float, zfar: float) -> np.ndarray:
+    """Window depth in [0, 1] -> distance along the optical axis (m); inf where cleared."""
+    ndc = 2.0 * d_window.astype(np.float64) - 1.0
+    z = (2.0 * znear * zfar) / (zfar + znear - ndc * (zfar - znear))
+    z[d_window >= 1.0] = np.inf
+    return z.astype(np.float32)
+
+
+class _Offscreen(pyrender.OffscreenRenderer):
+    """An OffscreenRenderer whose renderer is the float-buffer `_FloatRenderer`."""
+
+    def __init__(self, width: int, height: int, samples: int, color_format: int):
+        self._samples = samples
+        self._color_format = color_format
+        super().__init__(width, height)
+
+    def _create(self):
+        super()._create()
+        _keep_egl_display(self._platform)
+        self._renderer = _FloatRenderer(
+            self.viewport_width, self.viewport_height, self._samples, self._color_format
+        )
+
+
+def _keep_egl_display(platform) -> None:
+    """Make deleting this renderer destroy only its own EGL context.
+
+    pyrender's EGL platform calls eglTerminate on delete, and EGL hands every context in a
+    process the same display, so closing one backend would break every other live one (a
+    second rig in the same test run, say). The display stays initialised until exit.
+    """
+
+    def delete_context() -> None:
+        from OpenGL.EGL import eglDestroyContext, eglMakeCurrent, EGL_NO_CONTEXT, EGL_NO_SURFACE
+
+        if platform._egl_display is not None and platform._egl_context is not None:
+            eglMakeCurrent(platform._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
+            eglDestroyContext(platform._egl_display, platform._egl_context)
+        platform._egl_context = None
+        platform._egl_display = None
+
+    if hasattr(platform, "_egl_display"):
+        platform.delete_context = delete_context
+
+
+def _world_geometry(part: MeshPart) -> tuple[np.ndarray, np.ndarray]:
+    R, t = part.T_world_part[:3, :3], part.T_world_part[:3, 3]
+    return part.vertices @ R.T + t, part.normals @ R.T
+
+
+def _primitive(positions, faces, colors, alpha: float, normals=None, lit: bool = False):
+    rgba = np.concatenate(
+        [np.asarray(colors, np.float32), np.full((len(colors), 1), alpha, np.float32)], axis=1
+    )
+    if lit:
+        material = pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0],
+            metallicFactor=0.0,
+            roughnessFactor=1.0,
+            doubleSided=True,
+        )
+    else:
+        material = pyrender.MetallicRoughnessMaterial(
+            baseColorFactor=[1.0, 1.0, 1.0, 1.0], doubleSided=True
+        )
+    return pyrender.Primitive(
+        positions=np.asarray(positions, np.float32),
+        normals=None if normals is None else np.asarray(normals, np.float32),
+        color_0=rgba,
+        indices=np.asarray(faces, np.uint32),
+        material=material,
+    )
+
+
+class PyrenderBackend(Backend):
+    """Fast renderer of a compiled scene (see the module docstring).
+
+    Options: `lit` (False: baked lighting, flat pass; True: pyrender's lit shader),
+    `msaa_samples` (multisample anti-aliasing: 0 = none, the fast default, as llvmpipe's
+    MSAA costs about twice the whole frame; 4 for `lit`, pyrender's own setting),
+    `color_bits` (16 or 32 bit float colour buffer; 8 is fixed point, for comparison),
+    `znear_m` / `zfar_m` (clip planes, m).
+    """
+
+    name = "pyrender"
+
+    def __init__(
+        self,
+        scene: CompiledScene,
+        *,
+        lit: bool = False,
+        msaa_samples: int | None = None,
+        color_bits: int = 16,
+        znear_m: float = 0.05,
+        zfar_m: float = 1000.0,
+    ):
+        super().__init__(scene)
+        if color_bits not in _COLOR_FORMATS:
+            raise ValueError(f"color_bits={color_bits!r}; allowed: {sorted(_COLOR_FORMATS)}")
+        if msaa_samples is None:
+            msaa_samples = 4 if lit else 0
+        if msaa_samples not in (0, 2, 4, 8):
+            raise ValueError(f"msaa_samples={msaa_samples!r}; allowed: 0, 2, 4, 8")
+        if not 0 < znear_m < zfar_m:
+            raise ValueError(f"clip planes znear_m={znear_m}, zfar_m={zfar_m}: need 0 < near < far")
+        moving = [p.name for p in scene.parts if not p.static and p.object_index != INDEX_TARGET]
+        if moving:
+            raise ValueError(
+                f"parts {moving} are not static: the pyrender backend moves only the target"
+            )
+        self.lit = bool(lit)
+        self._samples = int(msaa_samples)
+        self._color_format = _COLOR_FORMATS[color_bits]
+        self._sun_dir = unit_sun(scene.sun)
+        target = scene.target_part
+        static = [p for p in scene.parts if p.static and p is not target]
+        self._casters = [
+            Caster.from_mesh(_world_geometry(p)[0], p.faces)
+            for p in static
+            if p.material not in GROUND_MATERIALS
+        ]
+
+        # static parts: one merged mesh, world-frame vertices
+        V, N, A, F, off = [], [], [], [], 0
+        for p in static:
+            v, n = _world_geometry(p)
+            V.append(v)
+            N.append(n)
+            A.append(p.albedo)
+            F.append(p.faces + off)
+            off += len(v)
+        V, N, A, F = (np.concatenate(x) for x in (V, N, A, F))
+        if self.lit:
+            static_colors = A
+        else:
+            vis = sun_visibility(V, self._sun_dir, scene.terrain, self._casters)
+            static_colors = lambert_radiance(A, N, scene.sun, scene.sky, vis.astype(float))
+        # radiance scale: colours are stored divided by it so nothing clips at 1
+        sky_bg = np.asarray(scene.sky.background, float)
+        peak = np.asarray(scene.sky.ambient, float) + scene.sun.irradiance * np.asarray(
+            scene.sun.color, float
+        )
+        self._scale = float(max(sky_bg.max(), peak.max(), 1e-6))
+
+        bg = sky_bg / self._scale
+        if self.lit:
+            bg = bg ** (1 / 2.2)  # the lit path decodes its output with pow(c, 2.2)
+        self._pscene = pyrender.Scene(
+            bg_color=np.append(bg, 1.0),
+            ambient_light=np.asarray(scene.sky.ambient, float) / self._scale
+            if self.lit
+            else np.zeros(3),
+        )
+        self._pscene.add(
+            pyrender.Mesh(
+                [
+                    _primitive(
+                        V, F, static_colors / self._scale, 1.0, N if self.lit else None, self.lit
+                    )
+                ]
+            )
+        )
+        if self.lit:
+            # pyrender's diffuse term is intensity * 0.96 * (1 - F) * albedo / pi * cos
+            light = pyrender.DirectionalLight(
+                color=np.asarray(scene.sun.color, float),
+                intensity=scene.sun.irradiance * np.pi / 0.96 / self._scale,
+            )
+            self._pscene.add(light, pose=_pose_looking_along(-self._sun_dir))
+
+        self._target = target
+        self._target_nodes: list[pyrender.Node] = []
+        self._target_R: np.ndarray | None = None
+        self._target_pos: np.ndarray | None = None
+        self._target_level = -1
+        self._build_target(target.T_world_part[:3, :3])
+
+        self._camera = _CvIntrinsicsCamera(
+            fx=1.0, fy=1.0, cx=0.0, cy=0.0, znear=znear_m, zfar=zfar_m
+        )
+        self._camera_node = self._pscene.add(self._camera, pose=np.eye(4))
+        self._size: tuple[int, int] | None = None
+        self._renderer: _Offscreen | None = None
+
+    # -- target -----------------------------------------------------------------------
+
+    def _build_target(self, R_world_target: np.ndarray) -> None:
+        """(Re)bake the target's copies for its orientation and add them to the scene."""
+        for node in self._target_nodes:
+            self._pscene.remove_node(node)
+        p = self._target
+        n_world = p.normals @ R_world_target.T
+        levels = [1.0] if self.lit else np.linspace(0.0, 1.0, TARGET_SHADOW_LEVELS)
+        self._target_nodes = []
+        for f in levels:
+            if self.lit:
+                colors = p.albedo
+            else:
+                colors = lambert_radiance(p.albedo, n_world, self.scene.sun, self.scene.sky, f)
+            normals = p.normals if self.lit else None
+            prim = _primitive(p.vertices, p.faces, colors / self._scale, 0.0, normals, self.lit)
+            mesh = pyrender.Mesh([prim])
+            mesh.is_visible = False
+            self._target_nodes.append(self._pscene.add(mesh, pose=p.T_world_part))
+        self._target_R = np.array(R_world_target, float)
+        self._target_pos = None
+        self._target_level = -1
+
+    def _target_sun_level(self, T_world_target: np.ndarray) -> int:
+        """Index of the pre-baked copy: the fraction of sample points on the target's
+        sun-facing side that see the sun, rounded to the nearest level."""
+        if self.lit:
+            return 0
+        c = T_world_target[:3, 3]
+        r = self.scene.target.bounding_radius_m
+        s = self._sun_dir
+        a = np.array([1.0, 0.0, 0.0]) if abs(s[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = np.cross(s, a)
+        u /= np.linalg.norm(u)
+        v = np.cross(s, u)
+        pts = [c + 1.02 * r * s] + [c + 0.3 * r * s + 0.7 * r * d for d in (u, -u, v, -v)]
+        frac = float(np.mean(sun_visibility(np.array(pts), s, self.scene.terrain, self._casters)))
+        return int(round(frac * (TARGET_SHADOW_LEVELS - 1)))
+
+    def _place_target(self, T_world_target: np.ndarray) -> None:
+        T = np.asarray(T_world_target, float)
+        if T.shape != (4, 4):
+            raise ValueError(f"T_world_target must be 4x4, got shape {T.shape}")
+        if not np.allclose(T[:3, :3], self._target_R, atol=1e-9):
+            self._build_target(T[:3, :3])
+        if self._target_pos is None or not np.array_equal(T[:3, 3], self._target_pos):
+            level = self._target_sun_level(T)
+            if level != self._target_level:
+                for i, node in enumerate(self._target_nodes):
+                    node.mesh.is_visible = i == level
+                self._target_level = level
+            self._target_pos = T[:3, 3].copy()
+        self._pscene.set_pose(self._target_nodes[self._target_level], T)
+
+    # -- frames -----------------------------------------------------------------------
+
+    def render(self, view: RenderView) -> RenderOutput:
+        """Render one view; see synth.backend.Backend.render."""
+        K = view.intrinsics
+        if any(abs(k) > 0 for k in K.dist):
+            raise ValueError(
+                f"lens distortion {K.dist} is not rendered by the pyrender backend; "
+                "use zero distortion (k1, k2, p1, p2, k3 = 0) for simulated cameras"
+            )
+        size = (int(K.width), int(K.height))
+        if size[0] <= 0 or size[1] <= 0:
+            raise ValueError(f"image size {size[0]}x{size[1]} must be positive")
+        if self._renderer is None:
+            self._renderer = _Offscreen(size[0], size[1], self._samples, self._color_format)
+        elif size != self._size:
+            self._renderer.viewport_width, self._renderer.viewport_height = size
+        self._size = size
+
+        self._camera.fx, self._camera.fy = float(K.fx), float(K.fy)
+        self._camera.cx, self._camera.cy = gl_principal_point(K.cx, K.cy)
+        self._pscene.set_pose(self._camera_node, T_world_glcam(view.T_world_cam))
+        self._place_target(view.T_world_target)
+
+        gl = self._renderer._renderer
+        gl.read_depth, gl.read_alpha = bool(view.want_depth), bool(view.want_mask)
+        flags = pyrender.RenderFlags.RGBA
+        if not self.lit:
+            flags |= pyrender.RenderFlags.FLAT
+        color, depth = self._renderer.render(self._pscene, flags)
+        mask = None
+        if view.want_mask:
+            mask = color[..., 3] < 0.5
+            color = color[..., :3]
+        radiance = color
+        if self.lit:
+            # the lit shader writes pow(c, 1/2.2), clamped to [0, 1]
+            radiance = np.power(np.clip(radiance, 0.0, 1.0), np.float32(2.2))
+        radiance *= np.float32(self._scale)
+        return RenderOutput(radiance=radiance, depth_m=depth, mask=mask)
+
+    def close(self) -> None:
+        """Free the OpenGL context and buffers."""
+        if self._renderer is not None:
+            self._renderer.delete()
+            self._renderer = None
+
+
+def _pose_looking_along(direction: np.ndarray) -> np.ndarray:
+    """A pose whose -z axis points along `direction` (pyrender lights shine along -z)."""
+    z = -np.asarray(direction, float)
+    z /= np.linalg.norm(z)
+    a = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
+    return T
