@@ -1,0 +1,96 @@
+"""Pixel -> bearing, stereo triangulation and the monocular ground range, against the rig's
+own forward kinematics (seeded random rig states)."""
+
+import math
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from hw.interface import JointState
+from hw.kinematics import RigKinematics, bearing_to_point
+from hw.optics import intrinsics_for
+from hw.spec import RigSpec
+from hw.transforms import apply_T, invert_T
+from perception.bearing import ground_point, pixel_bearing, stereo_point, undistort_px
+
+SPEC = RigSpec()
+KIN = RigKinematics(SPEC)
+
+
+def random_joints(rng) -> JointState:
+    return JointState(
+        neck_pan_rad=rng.uniform(-0.6, 0.6),
+        left_pan_rad=rng.uniform(-0.4, 0.4),
+        right_pan_rad=rng.uniform(-0.4, 0.4),
+        left_tilt_rad=rng.uniform(-0.4, 0.1),
+        right_tilt_rad=rng.uniform(-0.4, 0.1),
+        left_focal_mm=rng.uniform(6, 36),
+        right_focal_mm=rng.uniform(6, 36),
+    )
+
+
+def project(point_robot, T_robot_cam, intr):
+    return intr.project(apply_T(invert_T(T_robot_cam), point_robot[None]))[0]
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_bearing_of_a_projected_point_is_its_direction(seed):
+    rng = np.random.default_rng(seed)
+    j = random_joints(rng)
+    T = KIN.T_robot_cam(j, "left")
+    intr = intrinsics_for(SPEC, j.left_focal_mm, "320x240")
+    z = rng.uniform(2, 10)
+    p_cam = np.array([[rng.uniform(-0.3, 0.3) * z, rng.uniform(-0.2, 0.2) * z, z]])
+    point = apply_T(T, p_cam)[0]
+    uv = project(point, T, intr)
+    b = pixel_bearing(tuple(uv), T, intr)
+    az, el = bearing_to_point(point, T[:3, 3])
+    assert b.azimuth_rad == pytest.approx(az, abs=1e-9)
+    assert b.elevation_rad == pytest.approx(el, abs=1e-9)
+
+
+def test_distortion_is_removed_before_the_bearing():
+    rng = np.random.default_rng(1)
+    j = random_joints(rng)
+    T = KIN.T_robot_cam(j, "right")
+    intr = replace(intrinsics_for(SPEC, 8.0, "640x480"), dist=(-0.12, 0.03, 0.001, -0.0005, 0.0))
+    p_cam = np.array([[0.6, -0.4, 3.0]])
+    distorted, _ = cv2.projectPoints(p_cam, np.zeros(3), np.zeros(3), intr.K, np.array(intr.dist))
+    ideal = intr.project(p_cam)[0]
+    np.testing.assert_allclose(undistort_px(distorted.reshape(2), intr)[0], ideal, atol=1e-4)
+    b = pixel_bearing(tuple(distorted.reshape(2)), T, intr)
+    az, el = bearing_to_point(apply_T(T, p_cam)[0], T[:3, 3])
+    assert math.degrees(abs(b.azimuth_rad - az)) < 1e-4
+    assert math.degrees(abs(b.elevation_rad - el)) < 1e-4
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_stereo_triangulates_the_point(seed):
+    rng = np.random.default_rng(100 + seed)
+    point = np.array([rng.uniform(2, 8), rng.uniform(-1, 1), rng.uniform(0, 0.6)])
+    j = JointState()
+    # both eyes look at the point (synchronous stereo)
+    for side in ("left", "right"):
+        o = KIN.T_robot_cam(j, side)[:3, 3]
+        az, el = bearing_to_point(point, o)
+        j = j.with_(**{f"{side}_pan_rad": az, f"{side}_tilt_rad": el, f"{side}_focal_mm": 30.0})
+    Tl, Tr = KIN.T_robot_cam(j, "left"), KIN.T_robot_cam(j, "right")
+    il, ir = intrinsics_for(SPEC, 30.0, "320x240"), intrinsics_for(SPEC, 30.0, "320x240")
+    ul, ur = project(point, Tl, il), project(point, Tr, ir)
+    assert abs(ul[0] - il.cx) < 20 and abs(ur[0] - ir.cx) < 20  # near the centre
+    np.testing.assert_allclose(stereo_point(tuple(ul), tuple(ur), Tl, Tr, il, ir), point, atol=1e-7)
+
+
+def test_ground_point_puts_the_centre_above_the_contact():
+    j = JointState(left_tilt_rad=-0.2, left_pan_rad=0.1)
+    T = KIN.T_robot_cam(j, "left")
+    intr = intrinsics_for(SPEC, 6.0, "320x240")
+    centre = np.array([4.0, -0.3, 0.15])
+    contact = np.array([4.0, -0.3, 0.0])
+    p = ground_point(tuple(project(centre, T, intr)), tuple(project(contact, T, intr)), T, intr)
+    np.testing.assert_allclose(p, centre, atol=1e-9)
+    # a ray above the horizon never meets the ground
+    up = tuple(project(np.array([4.0, 0.0, 3.0]), T, intr))
+    assert ground_point(up, up, T, intr) is None
