@@ -55,7 +55,8 @@ stamp=.venv/.chameleon-installed
 want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   say "installing the project and its dependencies into .venv (a minute or two the first time)"
-  .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev]"
+  .venv/bin/python -m pip install -q --disable-pip-version-check -e ".[dev]" \
+    2> >(grep -v "^WARNING: Location .* is ignored" >&2)
   echo "$want" > "$stamp"
 fi
 say "ready: .venv/bin/chameleon --help"

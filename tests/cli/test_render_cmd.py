@@ -151,3 +151,21 @@ def test_rewriting_a_capture_keeps_it_whole(tmp_path):
         [f"{s}{x}.png" for s in ("left", "right") for x in ("", "_mask", "_depth")]
         + ["capture.json"]
     )
+
+
+@pytest.mark.parametrize("res, focal", [("320x240", 6.0), ("640x480", 36.0), ("1280x1024", 17.0)])
+def test_capture_fov_follows_sensor_and_focal(tmp_path, res, focal):
+    assert main(["render", "--scene", "flat", "--resolution", res, "--focal-mm", str(focal),
+                 "--out", str(tmp_path)]) == 0
+    doc = json.loads((tmp_path / "capture.json").read_text())
+    spec = RigSpec()
+    mode = spec.sensor.mode(res)
+    sensor_w = mode.width * mode.binning * spec.sensor.pixel_um * 1e-6
+    sensor_h = mode.height * mode.binning * spec.sensor.pixel_um * 1e-6
+    for cam in doc["cameras"].values():
+        K = np.array(cam["K"])
+        fov_h = 2 * math.atan(cam["width"] / (2 * K[0, 0]))
+        fov_v = 2 * math.atan(cam["height"] / (2 * K[1, 1]))
+        assert fov_h == pytest.approx(2 * math.atan(sensor_w / (2 * focal * 1e-3)), rel=1e-12)
+        assert fov_v == pytest.approx(2 * math.atan(sensor_h / (2 * focal * 1e-3)), rel=1e-12)
+        assert cam["focal_mm"] == focal
