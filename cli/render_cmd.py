@@ -42,6 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
     p.add_argument("--backend", default="pyrender", choices=["pyrender", "blender"])
+    p.add_argument(
+        "--preset",
+        default="draft",
+        choices=["draft", "validation"],
+        help="Blender quality: draft (fast preview) or validation (denoised, depth of field)",
+    )
     p.add_argument("--resolution", default="640x480", help="sensor readout mode")
     p.add_argument("--focal-mm", default="6", help="focal length, one value or LEFT,RIGHT")
     p.add_argument("--neck-deg", default="0", help="neck pan (right +)")
@@ -102,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         joints=joints,
         sensor_noise=not args.no_noise,
         compiled=compiled,
+        backend_options={"preset": args.preset} if args.backend == "blender" else None,
     )
     try:
         frames = rig.capture(truth=TruthRequest(target=True, mask=True, depth=True))
