@@ -22,16 +22,6 @@ from synth.compiled import CompiledScene
 _N_SAMPLES = 48
 
 
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    phi = np.arccos(1 - 2 * i / n)
-    theta = math.pi * (1 + 5**0.5) * i
-    return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
-
-
-_UNIT_SAMPLES = _fibonacci_sphere(_N_SAMPLES * 2)
-
-
 def _occluded(scene: CompiledScene, origin: np.ndarray, points: np.ndarray) -> np.ndarray:
     """True where the segment origin->point is blocked by terrain or an occluder sphere."""
     seg = points - origin
@@ -96,16 +86,20 @@ def target_truth(
 
 
 def _sampled_fraction(scene, target_world, origin, T_cam_world, intr, want_bbox=False):
-    """Fraction of camera-facing surface samples in the image and unoccluded (+ bbox)."""
-    r = (
-        scene.target.bounding_radius_m
-        if scene.target.shape != "sphere"
-        else scene.target.size_m / 2
-    )
+    """Fraction of camera-facing surface samples in the image and unoccluded (+ bbox).
+
+    The samples are vertices of the target's own mesh whose normals face the camera, pulled
+    1 mm inwards, so boxes and cylinders are sampled on their real surface.
+    """
+    part = scene.target_part
+    R = part.T_world_part[:3, :3]
     to_cam = origin - target_world
     to_cam /= np.linalg.norm(to_cam) + 1e-12
-    facing = _UNIT_SAMPLES[_UNIT_SAMPLES @ to_cam > 0.05][:_N_SAMPLES]
-    pts = target_world + facing * (r * 0.98)
+    normals = part.normals @ R.T
+    idx = np.flatnonzero(normals @ to_cam > 0.05)
+    if len(idx) > _N_SAMPLES:
+        idx = idx[np.linspace(0, len(idx) - 1, _N_SAMPLES).astype(int)]
+    pts = target_world + part.vertices[idx] @ R.T - normals[idx] * 1e-3
     uv = intr.project(apply_T(T_cam_world, pts))
     inside = (
         np.isfinite(uv[:, 0])

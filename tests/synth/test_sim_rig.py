@@ -180,3 +180,15 @@ def test_same_seed_same_frames_other_seed_other_noise():
             assert fa[s].image.tobytes() == fb[s].image.tobytes()
             np.testing.assert_array_equal(fa[s].truth.T_world_robot, fb[s].truth.T_world_robot)
             assert fa[s].image.tobytes() != fc[s].image.tobytes()
+
+
+def test_target_below_the_ground_is_hidden_by_terrain():
+    rig = SimRig("flat", "320x240", seed=0, sensor_noise=False)
+    rig.set_target((4.0, 0.0, -0.4))  # buried: the floor hides it
+    rig.command({"left_tilt_rad": math.radians(-10)})
+    rig.wait(1.0)
+    f = rig.capture(("left",), TruthRequest(mask=True))["left"]
+    cheap = rig.capture(("left",))["left"]
+    assert 0 <= f.truth.target.center_px[0] < 320 and 0 <= f.truth.target.center_px[1] < 240
+    assert not f.truth.mask.any()
+    assert not cheap.truth.target.visible and cheap.truth.target.bbox_px is None
