@@ -194,7 +194,7 @@ def _keep_egl_display(platform) -> None:
     """
 
     def delete_context() -> None:
-        from OpenGL.EGL import eglDestroyContext, eglMakeCurrent, EGL_NO_CONTEXT, EGL_NO_SURFACE
+        from OpenGL.EGL import EGL_NO_CONTEXT, EGL_NO_SURFACE, eglDestroyContext, eglMakeCurrent
 
         if platform._egl_display is not None and platform._egl_context is not None:
             eglMakeCurrent(platform._egl_display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT)
@@ -294,7 +294,7 @@ class PyrenderBackend(Backend):
             off += len(v)
         V, N, A, F = (np.concatenate(x) for x in (V, N, A, F))
         if self.lit:
-            static_colors = A
+            static_colors = A  # the lights carry the radiance scale
         else:
             vis = sun_visibility(V, self._sun_dir, scene.terrain, self._casters)
             static_colors = lambert_radiance(A, N, scene.sun, scene.sky, vis.astype(float))
@@ -314,15 +314,9 @@ class PyrenderBackend(Backend):
             if self.lit
             else np.zeros(3),
         )
-        self._pscene.add(
-            pyrender.Mesh(
-                [
-                    _primitive(
-                        V, F, static_colors / self._scale, 1.0, N if self.lit else None, self.lit
-                    )
-                ]
-            )
-        )
+        stored = static_colors if self.lit else static_colors / self._scale
+        normals = N if self.lit else None  # the flat shader needs no normals
+        self._pscene.add(pyrender.Mesh([_primitive(V, F, stored, 1.0, normals, self.lit)]))
         if self.lit:
             # pyrender's diffuse term is intensity * 0.96 * (1 - F) * albedo / pi * cos
             light = pyrender.DirectionalLight(
@@ -357,11 +351,12 @@ class PyrenderBackend(Backend):
         self._target_nodes = []
         for f in levels:
             if self.lit:
-                colors = p.albedo
+                colors = p.albedo  # the lights carry the radiance scale
             else:
-                colors = lambert_radiance(p.albedo, n_world, self.scene.sun, self.scene.sky, f)
+                sun, sky = self.scene.sun, self.scene.sky
+                colors = lambert_radiance(p.albedo, n_world, sun, sky, f) / self._scale
             normals = p.normals if self.lit else None
-            prim = _primitive(p.vertices, p.faces, colors / self._scale, 0.0, normals, self.lit)
+            prim = _primitive(p.vertices, p.faces, colors, 0.0, normals, self.lit)
             mesh = pyrender.Mesh([prim])
             mesh.is_visible = False
             self._target_nodes.append(self._pscene.add(mesh, pose=p.T_world_part))

@@ -1,0 +1,79 @@
+"""Baked sun visibility and Lambert radiance against closed-form geometry."""
+
+import math
+
+import numpy as np
+import trimesh
+
+from synth.baked_lighting import (
+    Caster,
+    heightfield_sun_visibility,
+    lambert_radiance,
+    mesh_sun_visibility,
+    sun_visibility,
+)
+from synth.compiled import Heightfield, Sky, Sun
+
+
+def _sun(az_deg: float, el_deg: float) -> np.ndarray:
+    az, el = math.radians(az_deg), math.radians(el_deg)
+    return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+
+
+def test_wall_in_heightfield_shadows_exactly_its_shadow_length():
+    # a 1 m high wall across x in [0, 0.5), flat ground elsewhere; sun low in +x at 30 deg
+    dx = 0.05
+    xs = np.arange(-10, 10 + dx / 2, dx)
+    h = np.zeros((11, len(xs)))
+    h[:, (xs >= 0) & (xs < 0.5)] = 1.0
+    hf = Heightfield(float(xs[0]), -0.25, dx, 0.05, h)
+    s = _sun(0.0, 30.0)
+    shadow_len = 1.0 / math.tan(math.radians(30))  # 1.732 m behind the wall (towards -x)
+    x = np.array([-3.0, -shadow_len - 0.15, -shadow_len + 0.15, -1.0, -0.3, 1.0, 3.0])
+    pts = np.stack([x, np.zeros_like(x), np.zeros_like(x)], axis=1)
+    vis = heightfield_sun_visibility(pts, s, hf)
+    np.testing.assert_array_equal(vis, [True, True, False, False, False, True, True])
+    # a point on top of the wall sees the sun; a sun below the horizon lights nothing
+    assert heightfield_sun_visibility(np.array([[0.2, 0.0, 1.0]]), s, hf).all()
+    assert not heightfield_sun_visibility(pts, _sun(0, -5), hf).any()
+
+
+def test_box_caster_shadow_footprint():
+    # a 1 m cube floating with its base at 2 m over (0, 0); sun at azimuth 90, elevation 60
+    box = trimesh.creation.box(extents=(1, 1, 1))
+    v = np.asarray(box.vertices) + [0, 0, 2.5]
+    caster = Caster.from_mesh(v, box.faces)
+    s = _sun(90.0, 60.0)
+    shift = -2.5 * s[:2] / s[2]  # centre of the cube's shadow on z = 0
+    rng = np.random.default_rng(0)
+    p = np.concatenate([rng.uniform(-3, 3, (4000, 2)), np.zeros((4000, 1))], axis=1)
+    vis = mesh_sun_visibility(p, s, [caster])
+    # the shadow of a cube is the union of the shadows of its bottom and top faces
+    d_bot = np.abs(p[:, :2] - (-2.0 * s[:2] / s[2]))
+    d_top = np.abs(p[:, :2] - (-3.0 * s[:2] / s[2]))
+    in_bot, in_top = np.all(d_bot < 0.5, axis=1), np.all(d_top < 0.5, axis=1)
+    margin_bot, margin_top = np.all(d_bot < 0.48, axis=1), np.all(d_top < 0.48, axis=1)
+    assert np.all(~vis[margin_bot | margin_top])
+    # points clearly outside both faces' shadows and the strip between them are lit
+    far = np.linalg.norm(p[:, :2] - shift, axis=1) > 2.0
+    assert np.all(vis[far])
+    assert (~vis).sum() > 0.9 * (in_bot | in_top).sum()
+    # points above the cube, or with the cube behind them, are lit
+    assert mesh_sun_visibility(np.array([[0.0, 0.0, 3.5], [0.0, 3.0, 0.0]]), s, [caster]).all()
+    # the combination with a flat heightfield changes nothing
+    flat = Heightfield(-10.0, -10.0, 1.0, 1.0, np.zeros((21, 21)))
+    np.testing.assert_array_equal(sun_visibility(p, s, flat, [caster]), vis)
+
+
+def test_lambert_radiance():
+    sun = Sun(tuple(_sun(0.0, 40.0)), irradiance=1.2, color=(1.0, 0.9, 0.8))
+    sky = Sky(ambient=(0.2, 0.25, 0.3), background=(0.5, 0.6, 0.9))
+    albedo = np.array([[0.5, 0.4, 0.3], [0.5, 0.4, 0.3], [0.5, 0.4, 0.3]])
+    normals = np.array([[0, 0, 1.0], [0, 0, -1.0], [0, 0, 2.0]])  # unnormalised is fine
+    r = lambert_radiance(albedo, normals, sun, sky, np.array([1.0, 1.0, 0.0]))
+    cos = math.sin(math.radians(40))
+    np.testing.assert_allclose(
+        r[0], albedo[0] * (np.array(sky.ambient) + 1.2 * cos * np.array(sun.color))
+    )
+    np.testing.assert_allclose(r[1], albedo[1] * sky.ambient)  # facing away
+    np.testing.assert_allclose(r[2], albedo[2] * sky.ambient)  # in shadow
