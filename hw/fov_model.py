@@ -96,6 +96,14 @@ def radii_negative_closed(a: float, f: float, l: float, d: float, outward_rad: f
     return FovRadii(mono=_f(r1), overlap=_f(r12), merge=_f(r0))
 
 
+def overlap_signed_negative(a, f, l, d, outward_rad):
+    """Eq. 9's overlap radius without the clamp: negative where there is no overlap at d
+    (its magnitude then says how far the rig is from one). Smooth in every factor, which is
+    what a main-effect study wants; elementwise on arrays."""
+    hm = np.arctan(np.asarray(a, dtype=float) / (2.0 * np.asarray(f, dtype=float))) - outward_rad
+    return _f((d * np.sin(hm) - 0.5 * l * np.cos(hm)) / (1.0 + np.sin(hm)))
+
+
 # --- geometry ---------------------------------------------------------------------------
 
 
