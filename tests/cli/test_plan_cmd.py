@@ -1,0 +1,118 @@
+"""`chameleon plan`, in-process through cli.main.main."""
+
+import importlib.util
+import json
+
+import pytest
+
+import cli.main as cli_main
+
+
+@pytest.fixture(autouse=True)
+def _commands_present(monkeypatch):
+    """Build the parser from the subcommand modules that exist in this checkout (another
+    helper's command may not have landed yet); plan itself must be listed."""
+    assert "plan" in cli_main.COMMANDS
+    present = tuple(c for c in cli_main.COMMANDS if importlib.util.find_spec(f"cli.{c}_cmd"))
+    monkeypatch.setattr(cli_main, "COMMANDS", present)
+
+
+def _run(capsys, *argv):
+    rc = cli_main.main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_papers_example_json(capsys):
+    rc, out, _ = _run(
+        capsys,
+        "plan",
+        "--roi-deg",
+        "160x36",
+        "--fov-deg",
+        "48x36",
+        "--overlap-deg",
+        "8",
+        "--mode",
+        "negative",
+        "--json",
+    )
+    assert rc == 0
+    d = json.loads(out)
+    assert (d["positions"], d["rows"], d["images"]) == (2, 1, 4)
+    assert [w["neck_deg"] for w in d["waypoints"]] == [-20.0, 20.0]
+    assert all(w["pan_deg"] == {"left": -36.0, "right": 36.0} for w in d["waypoints"])
+    assert d["coverage_deg"] == [-80.0, 80.0] and d["scan_time_s"] > 0
+    rc, out, _ = _run(
+        capsys,
+        "plan",
+        "--roi-deg",
+        "160x36",
+        "--fov-deg",
+        "48x36",
+        "--overlap-deg",
+        "8",
+        "--mode",
+        "synchronous",
+        "--json",
+    )
+    d = json.loads(out)
+    assert (d["positions"], d["images"]) == (4, 8)
+
+
+def test_one_eye_and_camera_model_fov(capsys):
+    rc, out, _ = _run(capsys, "plan", "--roi-deg", "160x36", "--one-eye", "left", "--json")
+    d = json.loads(out)
+    assert rc == 0 and all(w["images"] == ["left"] for w in d["waypoints"])
+    assert d["coverage_deg"][0] <= -80 and d["coverage_deg"][1] >= 80
+
+
+def test_human_table_and_negative_centre(capsys):
+    rc, out, _ = _run(capsys, "plan", "--roi-deg", "100x30", "--centre-deg", "-10,20")
+    assert rc == 0 and "positions" in out and "coverage" in out
+
+
+def test_errors_are_one_line_and_exit_2(capsys):
+    rc, _, err = _run(capsys, "plan", "--roi-deg", "160x160", "--fov-deg", "48x36")
+    # tilts -60..45 deg with a 36 deg FOV reach -78..63: 2 + 17 deg of -80..80 are missed
+    assert rc == 2 and "19.00 deg of elevation left uncovered" in err
+    assert len(err.splitlines()) == 1
+    rc, _, err = _run(capsys, "plan", "--roi-deg", "400x36", "--fov-deg", "48x36")
+    assert rc == 2 and "at most 360" in err
+    rc, _, err = _run(capsys, "plan", "--roi-deg", "160")
+    assert rc == 2 and "WIDTHxHEIGHT" in err
+    rc, _, err = _run(
+        capsys, "plan", "--roi-deg", "160x36", "--overlap-deg", "60", "--fov-deg", "48x36"
+    )
+    assert rc == 2 and "overlap" in err
+    rc, _, err = _run(capsys, "plan", "--roi-deg", "160x36", "--focal-mm", "99")
+    assert rc == 2 and "lens range" in err
+
+
+def test_rig_file_limits_switch_to_the_optimiser(tmp_path, capsys):
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[limits.neck_pan_deg]\nmin = -15\nmax = 15\n")
+    rc, out, _ = _run(
+        capsys, "plan", "--roi-deg", "160x36", "--fov-deg", "48x36", "--rig", str(rig), "--json"
+    )
+    d = json.loads(out)
+    assert rc == 0 and all(abs(w["neck_deg"]) <= 15 for w in d["waypoints"])
+    rc, _, err = _run(
+        capsys,
+        "plan",
+        "--roi-deg",
+        "160x36",
+        "--fov-deg",
+        "48x36",
+        "--rig",
+        str(rig),
+        "--method",
+        "exact",
+    )
+    assert rc == 2 and "exact decomposition" in err
+
+
+def test_help(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli_main.main(["plan", "--help"])
+    assert e.value.code == 0 and "--roi-deg" in capsys.readouterr().out
