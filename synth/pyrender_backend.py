@@ -33,10 +33,12 @@ point shift, OpenCV -> OpenGL camera axes). Lens distortion is not rendered; a n
 
 from __future__ import annotations
 
+import math
 import os
 
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 import pyrender  # noqa: E402
 from OpenGL import GL  # noqa: E402
@@ -55,6 +57,10 @@ from synth.gl_conventions import T_world_glcam, gl_principal_point  # noqa: E402
 GROUND_MATERIALS = ("ground", "sand", "floor")
 #: number of pre-baked sun fractions for the target (0, 1/(n-1), ..., 1)
 TARGET_SHADOW_LEVELS = 5
+#: standard deviation (px) of the fast path's pixel filter, which stands in for anti-aliasing
+DEFAULT_PIXEL_FILTER_PX = 0.5
+#: the widest a 3-tap filter can be (px)
+MAX_PIXEL_FILTER_PX = math.sqrt(0.5)
 #: colour buffer formats by precision (bits per channel)
 _COLOR_FORMATS = {8: GL.GL_RGBA8, 16: GL.GL_RGBA16F, 32: GL.GL_RGBA32F}
 
@@ -242,6 +248,11 @@ class PyrenderBackend(Backend):
     `msaa_samples` (multisample anti-aliasing: 0 = none, the fast default, as llvmpipe's
     MSAA costs about twice the whole frame; 4 for `lit`, pyrender's own setting),
     `color_bits` (16 or 32 bit float colour buffer; 8 is fixed point, for comparison),
+    `pixel_filter_px` (standard deviation in px of a 3x3 binomial reconstruction filter on
+    the radiance, 0 = off; default 0.5 px on the fast path without MSAA, which smooths the
+    staircase of point-sampled edges for ~0.2 ms where 4x MSAA would double the frame
+    time; it sums to one, so flat areas keep their radiance, and mask and depth are not
+    filtered),
     `znear_m` / `zfar_m` (clip planes, m).
     """
 
@@ -256,12 +267,21 @@ class PyrenderBackend(Backend):
         color_bits: int = 16,
         znear_m: float = 0.05,
         zfar_m: float = 1000.0,
+        pixel_filter_px: float | None = None,
     ):
         super().__init__(scene)
         if color_bits not in _COLOR_FORMATS:
             raise ValueError(f"color_bits={color_bits!r}; allowed: {sorted(_COLOR_FORMATS)}")
         if msaa_samples is None:
             msaa_samples = 4 if lit else 0
+        if pixel_filter_px is None:
+            pixel_filter_px = 0.0 if lit or msaa_samples else DEFAULT_PIXEL_FILTER_PX
+        if not 0.0 <= pixel_filter_px <= MAX_PIXEL_FILTER_PX:
+            raise ValueError(
+                f"pixel_filter_px={pixel_filter_px!r}; allowed: 0 (off) to {MAX_PIXEL_FILTER_PX}"
+            )
+        a = 0.5 * pixel_filter_px**2  # 3-tap binomial [a, 1 - 2a, a] has variance 2a
+        self._filter = np.array([a, 1 - 2 * a, a], np.float32) if a > 0 else None
         if msaa_samples not in (0, 2, 4, 8):
             raise ValueError(f"msaa_samples={msaa_samples!r}; allowed: 0, 2, 4, 8")
         if not 0 < znear_m < zfar_m:
@@ -434,6 +454,10 @@ class PyrenderBackend(Backend):
             # the lit shader writes pow(c, 1/2.2), clamped to [0, 1]
             radiance = np.power(np.clip(radiance, 0.0, 1.0), np.float32(2.2))
         radiance *= np.float32(self._scale)
+        if self._filter is not None:
+            radiance = cv2.sepFilter2D(
+                radiance, -1, self._filter, self._filter, borderType=cv2.BORDER_REFLECT
+            )
         return RenderOutput(radiance=radiance, depth_m=depth, mask=mask)
 
     def close(self) -> None:

@@ -172,8 +172,9 @@ def test_mask_centroid_matches_projectpoints(backend, resolution, focal_mm):
         b = ray_cam @ oc
         t = b - math.sqrt(b * b - (oc @ oc - TARGET_RADIUS_M**2))
         assert out.depth_m[v, u] == pytest.approx(t * ray_cam[2], abs=0.01)
-        # the target is red and sunlit on its sun-facing side
-        px = out.radiance[out.mask]
+        # the target is red (inside its outline, which the pixel filter mixes with the sky)
+        inner = cv2.erode(out.mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        px = out.radiance[inner]
         assert np.all(px[:, 0] > 3 * px[:, 1])
 
 
@@ -258,9 +259,36 @@ def test_lit_peer_draws_the_same_geometry(scene):
     np.testing.assert_allclose(out.radiance[-5, 160], expect, rtol=0.15)
 
 
+def test_pixel_filter_keeps_radiance_and_softens_edges(scene, backend):
+    K = _intrinsics("320x240", 6.0)
+    T_wc = _camera(pitch=-0.3)  # the target against the sky
+    view = RenderView(T_wc, K, make_T(t=_point_at_pixel(T_wc, K, (160, 60), 2.0)))
+    raw_backend = PyrenderBackend(scene, pixel_filter_px=0.0)
+    try:
+        raw = raw_backend.render(view).radiance
+    finally:
+        raw_backend.close()
+    filtered = backend.render(view).radiance
+    np.testing.assert_allclose(filtered.mean(axis=(0, 1)), raw.mean(axis=(0, 1)), rtol=1e-3)
+    # the steepest step between neighbours (the target's outline against the sky) is
+    # smaller, and the filter blurs without shifting: the target's first moment stays put
+    steps = [np.abs(np.diff(img[..., 0], axis=1)).max() for img in (raw, filtered)]
+    assert steps[1] < 0.8 * steps[0]
+    rows, cols = np.mgrid[30:90, 130:190]
+    for img in (raw, filtered):
+        w = img[30:90, 130:190, 0] - SKY.background[0]
+        assert np.all(np.abs(img[30, 130:190, 0] - SKY.background[0]) < 1e-3)  # sky around
+        centre = np.array([(w * cols).sum(), (w * rows).sum()]) / w.sum()
+        if img is raw:
+            centre_raw = centre
+    np.testing.assert_allclose(centre, centre_raw, atol=0.01)
+
+
 def test_bad_options_and_views_name_the_value(scene, backend):
     with pytest.raises(ValueError, match="msaa_samples=3"):
         PyrenderBackend(scene, msaa_samples=3)
+    with pytest.raises(ValueError, match="pixel_filter_px=2"):
+        PyrenderBackend(scene, pixel_filter_px=2)
     K = _intrinsics("320x240", 6.0)
     bad = Intrinsics(K.width, K.height, K.fx, K.fy, K.cx, K.cy, 6.0, K.pixel_m, (0.1, 0, 0, 0, 0))
     with pytest.raises(ValueError, match="distortion"):

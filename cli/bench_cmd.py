@@ -1,0 +1,242 @@
+"""`chameleon bench`: speed figures, printed as one JSON object (and written to DIR).
+
+The output is ``{section: figures, ..., "machine": {...}}``. Sections live in `SECTIONS`, a
+dict from name to a function ``(args, out_dir) -> dict`` returning JSON-able figures; run
+them with ``--sections a,b`` (default: `DEFAULT_SECTIONS`). To add one (e.g. "blender" or
+"perception"), write such a function in this module or another, put it in `SECTIONS`, add
+any options it needs in `register`, and document its keys in its docstring.
+
+Timings are wall-clock on this machine; other processes sharing the cores slow them down,
+so each figure is the median over frames (the mean is given beside it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from cli.main import CliError
+
+#: untimed stereo captures before timing (GL context, shader compiles, caches)
+WARMUP_CAPTURES = 3
+
+
+def _timed_backend(rig) -> list[float]:
+    """Make `rig`'s backend record the seconds each render takes; returns the list."""
+    backend = rig.backend
+    render = backend.render
+    spent: list[float] = []
+
+    def timed(view):
+        t0 = time.perf_counter()
+        out = render(view)
+        spent.append(time.perf_counter() - t0)
+        return out
+
+    backend.render = timed
+    return spent
+
+
+def _target_path(compiled) -> Callable[[float], tuple[float, float, float]]:
+    """The target wanders near its rest position (so per-frame target work is paid)."""
+    from synth.scene import target_rest_position
+
+    x0, y0, _ = compiled.target.position_world_m
+
+    def at(t_s: float) -> tuple[float, float, float]:
+        return target_rest_position(
+            compiled, x0 + 0.3 * math.sin(0.7 * t_s), y0 + 0.3 * math.sin(1.1 * t_s)
+        )
+
+    return at
+
+
+def _capture_timings(rig, frames: int) -> dict:
+    from hw.interface import TruthRequest
+
+    truth = TruthRequest(target=True, mask=False, depth=False)  # the closed-loop request
+    for _ in range(WARMUP_CAPTURES):
+        rig.capture(truth=truth)
+    render_s = _timed_backend(rig)
+    per_capture = []
+    for _ in range(frames):
+        t0 = time.perf_counter()
+        out = rig.capture(truth=truth)
+        per_capture.append(time.perf_counter() - t0)
+    n_cam = len(out)
+    per_frame_ms = [1e3 * s / n_cam for s in per_capture]
+    return {
+        "ms_per_frame": statistics.median(per_frame_ms),
+        "mean_ms_per_frame": statistics.fmean(per_frame_ms),
+        "backend_ms_per_frame": 1e3 * statistics.median(render_s),
+        "ms_per_stereo_capture": 1e3 * statistics.median(per_capture),
+        "frames": frames * n_cam,
+    }
+
+
+#: backend options of the timed variants, by key prefix ("" is the product, "peer_" the peer)
+VARIANTS = {
+    "": {},
+    "peer_": {"lit": True},
+    "fast_msaa4_": {"msaa_samples": 4},
+    "lit_no_msaa_": {"lit": True, "msaa_samples": 0},
+}
+
+
+def bench_render(args: argparse.Namespace, out_dir: Path) -> dict:
+    """The sand scene through the simulated rig (both cameras, sensor model, closed-loop
+    truth: target centre, bbox, visibility, bearing; no mask or depth) with the fast
+    pyrender backend, and the same geometry through pyrender's default lit shader as the
+    peer (pyrender's defaults: 4x multisampling). Keys per resolution: ms_per_frame (one
+    camera image, median), peer_ms_per_frame, speedup, mean_ms_per_frame,
+    backend_ms_per_frame (the renderer alone), ms_per_stereo_capture and their peer_ twins;
+    the same for two cross-checks that separate the two savings, fast_msaa4_ (the fast
+    path with 4x multisampling) and lit_no_msaa_ (the lit shader without it). Writes
+    DIR/fast_vs_lit.png."""
+    from synth.scene import SceneError, compile_scene, load_scene
+    from synth.sim_rig import SimRig
+
+    try:
+        compiled = compile_scene(load_scene(args.scene), args.seed)
+    except SceneError as exc:
+        raise CliError(f"--scene: {exc}") from None
+    figures: dict[str, dict] = {}
+    for res in args.resolutions:
+        row: dict[str, float] = {}
+        for prefix, options in VARIANTS.items():
+            rig = SimRig(
+                resolution=res,
+                seed=args.seed,
+                compiled=compiled,
+                backend="pyrender",
+                backend_options=options,
+            )
+            rig.set_target_trajectory(_target_path(compiled))
+            try:
+                timings = _capture_timings(rig, args.frames)
+            finally:
+                rig.close()
+            row.update({prefix + k: v for k, v in timings.items() if k != "frames"})
+            row["frames"] = timings["frames"]
+        row["speedup"] = row["peer_ms_per_frame"] / row["ms_per_frame"]
+        figures[res] = row
+    figures["side_by_side"] = str(_side_by_side(compiled, args.seed, out_dir / "fast_vs_lit.png"))
+    return figures
+
+
+def _side_by_side(compiled, seed: int, path: Path) -> Path:
+    """The same left-camera capture (640x480, same noise) from both renderers, labelled,
+    above a 4x nearest-neighbour zoom on the target so edges and shading can be compared."""
+    import cv2
+
+    from synth.sim_rig import SimRig
+
+    images, crops = [], []
+    for label, options in (
+        ("fast: baked sun, sky, shadows; flat pass; 0.5 px pixel filter", {}),
+        ("peer: pyrender lit shader, 4x MSAA", {"lit": True}),
+    ):
+        rig = SimRig(
+            resolution="640x480",
+            seed=seed,
+            compiled=compiled,
+            backend="pyrender",
+            backend_options=options,
+        )
+        try:
+            rig.command({"left_tilt_rad": math.radians(-8), "left_pan_rad": math.radians(5)})
+            rig.wait(2.0)
+            frame = rig.capture(("left",))["left"]
+        finally:
+            rig.close()
+        img = frame.image.copy()
+        u, v = (int(round(c)) for c in frame.truth.target.center_px)
+        h = 40  # half-size of the zoomed window (px)
+        u = min(max(u, h), img.shape[1] - h)
+        v = min(max(v, h), img.shape[0] - h)
+        crop = img[v - h : v + h, u - h : u + h]
+        crops.append(cv2.resize(crop, None, fx=4, fy=4, interpolation=cv2.INTER_NEAREST))
+        for colour, thick in (((0, 0, 0), 3), ((255, 255, 255), 1)):
+            cv2.putText(img, label, (10, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.6, colour, thick)
+        images.append(img)
+    gap = np.full((images[0].shape[0], 8, 3), 255, np.uint8)
+    top = np.hstack([images[0], gap, images[1]])
+    zoom = np.hstack([crops[0], np.full((crops[0].shape[0], 8, 3), 255, np.uint8), crops[1]])
+    pad = np.full((zoom.shape[0], top.shape[1] - zoom.shape[1], 3), 255, np.uint8)
+    zoom = np.hstack([zoom, pad]) if pad.shape[1] > 0 else zoom[:, : top.shape[1]]
+    sheet = np.vstack([top, np.full((8, top.shape[1], 3), 255, np.uint8), zoom])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), cv2.cvtColor(sheet, cv2.COLOR_RGB2BGR))
+    return path
+
+
+#: every section `chameleon bench` knows, by name
+SECTIONS: dict[str, Callable[[argparse.Namespace, Path], dict]] = {"render": bench_render}
+DEFAULT_SECTIONS = ("render",)
+
+
+def _machine() -> dict:
+    info: dict = {"cpus": os.cpu_count()}
+    try:
+        info["load_average_1min"] = os.getloadavg()[0]
+    except OSError:
+        pass
+    return info
+
+
+def run(args: argparse.Namespace) -> int:
+    from hw.optics import parse_resolution
+    from hw.spec import RigSpec, SpecError
+
+    if args.frames < 1:
+        raise CliError(f"--frames must be at least 1, got {args.frames}")
+    sections = [s for s in args.sections.split(",") if s]
+    unknown = [s for s in sections if s not in SECTIONS]
+    if unknown or not sections:
+        raise CliError(f"--sections {args.sections!r}: choose from {', '.join(SECTIONS)}")
+    args.resolutions = [r.strip() for r in args.resolutions.split(",") if r.strip()]
+    try:
+        spec = RigSpec()
+        for r in args.resolutions:
+            parse_resolution(r)
+            spec.sensor.mode(r)
+    except SpecError as exc:
+        raise CliError(f"--resolutions: {exc}") from None
+    out_dir = Path(args.out)
+    result = {name: SECTIONS[name](args, out_dir) for name in sections}
+    result["machine"] = _machine()
+    text = json.dumps(result, indent=2)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "bench.json").write_text(text + "\n")
+    print(text)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="measure rendering speed (ms per frame) and print JSON",
+        description=(
+            "Time the simulated rig on a scene: the fast pyrender backend against pyrender's "
+            "default lit shader on the same geometry, per resolution, sensor model and "
+            "closed-loop truth included. Prints JSON and writes DIR/bench.json and "
+            "DIR/fast_vs_lit.png. Figures are medians over frames; the machine's other "
+            "load slows them."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--frames", type=int, default=60, help="timed stereo captures per case")
+    p.add_argument("--resolutions", default="320x240,640x480", help="comma-separated modes")
+    p.add_argument("--scene", default="sand", help="built-in scene or a .toml file")
+    p.add_argument("--seed", type=int, default=0, help="scene and noise seed")
+    p.add_argument("--sections", default=",".join(DEFAULT_SECTIONS), help="what to time")
+    p.add_argument("--out", default="renders", help="output folder")
+    p.set_defaults(func=run)
