@@ -7,9 +7,9 @@ max(0, n . s) * visible)``, where ``s`` is the unit direction towards the sun an
 casting a ray from each vertex towards the sun against
 
 - the terrain heightfield (a vectorised march at half a grid cell per step), and
-- the triangles of every caster mesh (parallel rays, so each caster's triangles are
-  projected onto the plane perpendicular to the sun and each point is tested in 2-D,
-  after a bounding-sphere cull).
+- the triangles of every caster mesh (`CasterShadows`: parallel rays, so each caster's
+  triangles are projected onto the plane perpendicular to the sun and each point is
+  tested in 2-D, after a bounding-sphere cull).
 
 Units: metres, world frame (x forward, y left, z up). Radiance is linear (1.0 = a white
 Lambertian surface facing the full sun).
@@ -98,58 +98,90 @@ def _perpendicular_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(s, u)
 
 
+class CasterShadows:
+    """Sun shadows of caster meshes for one sun direction, prepared once.
+
+    Every ray runs parallel to the sun, so each caster's triangles are projected onto the
+    plane perpendicular to it (2-D edges and determinants kept) and a point is tested by
+    2-D barycentrics, after a bounding-sphere cull done for all casters at once.
+    """
+
+    def __init__(self, sun_dir: np.ndarray, casters: list[Caster], chunk_elems: int = 2_000_000):
+        self.s = np.asarray(sun_dir, float)
+        self.u, self.v = _perpendicular_basis(self.s)
+        self.chunk_elems = chunk_elems
+        basis = np.stack([self.u, self.v], axis=1)  # 3x2
+        n = len(casters)
+        self.centres2 = np.array([c.centre_world @ basis for c in casters]).reshape(n, 2)
+        self.centres_t = np.array([c.centre_world @ self.s for c in casters])
+        self.radii = np.array([c.radius_m for c in casters])
+        self._tris = []
+        for c in casters:
+            T = c.triangles_world
+            A2 = T @ basis  # Mx3x2
+            e1, e2 = A2[:, 1] - A2[:, 0], A2[:, 2] - A2[:, 0]
+            det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+            ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
+            self._tris.append((A2[ok, 0], e1[ok], e2[ok], det[ok], (T @ self.s)[ok]))
+
+    def visible(self, points_world: np.ndarray) -> np.ndarray:
+        """N bools: True where no caster triangle lies between the point and the sun."""
+        p = np.asarray(points_world, float).reshape(-1, 3)
+        P2 = np.stack([p @ self.u, p @ self.v], axis=1)
+        Pt = p @ self.s
+        visible = np.ones(len(p), bool)
+        if not len(self._tris):
+            return visible
+        d2 = ((P2[:, None, :] - self.centres2[None]) ** 2).sum(axis=2)  # N x C
+        near = (d2 <= self.radii[None] ** 2) & (Pt[:, None] < (self.centres_t + self.radii)[None])
+        for ci in np.flatnonzero(near.any(axis=0)):
+            A0, e1, e2, det, At = self._tris[ci]
+            cand = np.flatnonzero(near[:, ci] & visible)
+            if cand.size == 0 or det.size == 0:
+                continue
+            step = max(1, self.chunk_elems // det.size)
+            for i in range(0, cand.size, step):
+                idx = cand[i : i + step]
+                d = P2[idx, None, :] - A0[None]  # k x M x 2
+                b1 = (d[..., 0] * e2[None, :, 1] - d[..., 1] * e2[None, :, 0]) / det
+                b2 = (e1[None, :, 0] * d[..., 1] - e1[None, :, 1] * d[..., 0]) / det
+                inside = (b1 >= 0) & (b2 >= 0) & (b1 + b2 <= 1)
+                t_hit = (1 - b1 - b2) * At[None, :, 0] + b1 * At[None, :, 1] + b2 * At[None, :, 2]
+                hit = inside & (t_hit > Pt[idx, None] + MESH_EPS_M)
+                visible[idx[hit.any(axis=1)]] = False
+        return visible
+
+
 def mesh_sun_visibility(
-    points_world: np.ndarray,
-    sun_dir: np.ndarray,
-    casters: list[Caster],
-    chunk_elems: int = 2_000_000,
+    points_world: np.ndarray, sun_dir: np.ndarray, casters: list[Caster]
 ) -> np.ndarray:
     """N bools: True where no caster triangle lies between the point and the sun."""
-    p = np.asarray(points_world, float).reshape(-1, 3)
-    s = np.asarray(sun_dir, float)
-    u, v = _perpendicular_basis(s)
-    P2 = np.stack([p @ u, p @ v], axis=1)
-    Pt = p @ s
-    visible = np.ones(len(p), bool)
-    for c in casters:
-        c2 = np.array([c.centre_world @ u, c.centre_world @ v])
-        near = np.sum((P2 - c2) ** 2, axis=1) <= c.radius_m**2
-        near &= Pt < c.centre_world @ s + c.radius_m
-        cand = np.flatnonzero(near & visible)
-        if cand.size == 0:
-            continue
-        T = c.triangles_world
-        A2 = np.stack([T[:, :, :] @ u, T[:, :, :] @ v], axis=2)  # Mx3x2
-        At = T @ s  # Mx3
-        e1 = A2[:, 1] - A2[:, 0]
-        e2 = A2[:, 2] - A2[:, 0]
-        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-        ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
-        A0, e1, e2, det, At = A2[ok, 0], e1[ok], e2[ok], det[ok], At[ok]
-        if det.size == 0:
-            continue
-        step = max(1, chunk_elems // det.size)
-        for i in range(0, cand.size, step):
-            idx = cand[i : i + step]
-            d = P2[idx, None, :] - A0[None]  # k x M x 2
-            b1 = (d[..., 0] * e2[None, :, 1] - d[..., 1] * e2[None, :, 0]) / det
-            b2 = (e1[None, :, 0] * d[..., 1] - e1[None, :, 1] * d[..., 0]) / det
-            inside = (b1 >= 0) & (b2 >= 0) & (b1 + b2 <= 1)
-            t_hit = (1 - b1 - b2) * At[None, :, 0] + b1 * At[None, :, 1] + b2 * At[None, :, 2]
-            hit = inside & (t_hit > Pt[idx, None] + MESH_EPS_M)
-            visible[idx[hit.any(axis=1)]] = False
-    return visible
+    return CasterShadows(sun_dir, casters).visible(points_world)
+
+
+class SunOcclusion:
+    """Whether points see the sun past the terrain and the casters, for one sun, prepared
+    once (the fast backend asks again whenever the target moves)."""
+
+    def __init__(self, sun_dir: np.ndarray, hf: Heightfield, casters: list[Caster]):
+        self.sun_dir = np.asarray(sun_dir, float)
+        self.hf = hf
+        self.casters = CasterShadows(self.sun_dir, casters)
+
+    def visible(self, points_world: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_world, float).reshape(-1, 3)
+        vis = heightfield_sun_visibility(p, self.sun_dir, self.hf)
+        idx = np.flatnonzero(vis)
+        if idx.size:
+            vis[idx] = self.casters.visible(p[idx])
+        return vis
 
 
 def sun_visibility(
     points_world: np.ndarray, sun_dir: np.ndarray, hf: Heightfield, casters: list[Caster]
 ) -> np.ndarray:
     """N bools: the sun is seen from each point past both terrain and caster meshes."""
-    vis = heightfield_sun_visibility(points_world, sun_dir, hf)
-    idx = np.flatnonzero(vis)
-    if idx.size and casters:
-        vis[idx] = mesh_sun_visibility(np.asarray(points_world)[idx], sun_dir, casters)
-    return vis
+    return SunOcclusion(sun_dir, hf, casters).visible(points_world)
 
 
 def lambert_radiance(

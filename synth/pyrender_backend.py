@@ -44,12 +44,7 @@ import pyrender  # noqa: E402
 from OpenGL import GL  # noqa: E402
 
 from synth.backend import Backend, RenderOutput, RenderView  # noqa: E402
-from synth.baked_lighting import (  # noqa: E402
-    Caster,
-    lambert_radiance,
-    sun_visibility,
-    unit_sun,
-)
+from synth.baked_lighting import Caster, SunOcclusion, lambert_radiance, unit_sun  # noqa: E402
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart  # noqa: E402
 from synth.gl_conventions import T_world_glcam, gl_principal_point  # noqa: E402
 
@@ -297,11 +292,12 @@ class PyrenderBackend(Backend):
         self._sun_dir = unit_sun(scene.sun)
         target = scene.target_part
         static = [p for p in scene.parts if p.static and p is not target]
-        self._casters = [
+        casters = [
             Caster.from_mesh(_world_geometry(p)[0], p.faces)
             for p in static
             if p.material not in GROUND_MATERIALS
         ]
+        self._occlusion = SunOcclusion(self._sun_dir, scene.terrain, casters)
 
         # static parts: one merged mesh, world-frame vertices
         V, N, A, F, off = [], [], [], [], 0
@@ -316,7 +312,7 @@ class PyrenderBackend(Backend):
         if self.lit:
             static_colors = A  # the lights carry the radiance scale
         else:
-            vis = sun_visibility(V, self._sun_dir, scene.terrain, self._casters)
+            vis = self._occlusion.visible(V)
             static_colors = lambert_radiance(A, N, scene.sun, scene.sky, vis.astype(float))
         # radiance scale: colours are stored divided by it so nothing clips at 1
         sky_bg = np.asarray(scene.sky.background, float)
@@ -397,7 +393,7 @@ class PyrenderBackend(Backend):
         u /= np.linalg.norm(u)
         v = np.cross(s, u)
         pts = [c + 1.02 * r * s] + [c + 0.3 * r * s + 0.7 * r * d for d in (u, -u, v, -v)]
-        frac = float(np.mean(sun_visibility(np.array(pts), s, self.scene.terrain, self._casters)))
+        frac = float(np.mean(self._occlusion.visible(np.array(pts))))
         return int(round(frac * (TARGET_SHADOW_LEVELS - 1)))
 
     def _place_target(self, T_world_target: np.ndarray) -> None:
