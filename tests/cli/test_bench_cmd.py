@@ -1,0 +1,50 @@
+"""`chameleon bench`, in-process through cli.main.main (one timed capture per case)."""
+
+import importlib.util
+import json
+
+import cv2
+import pytest
+
+import cli.main as cli_main
+
+
+@pytest.fixture(autouse=True)
+def _commands_present(monkeypatch):
+    """Build the parser from the subcommand modules present in this checkout."""
+    assert "bench" in cli_main.COMMANDS
+    present = tuple(c for c in cli_main.COMMANDS if importlib.util.find_spec(f"cli.{c}_cmd"))
+    monkeypatch.setattr(cli_main, "COMMANDS", present)
+
+
+def test_render_section_json_shape_and_side_by_side(tmp_path, capsys):
+    out = tmp_path / "bench"
+    rc = cli_main.main(["bench", "--frames", "1", "--resolutions", "320x240", "--out", str(out)])
+    printed, _ = capsys.readouterr()
+    assert rc == 0
+    result = json.loads(printed)
+    assert json.loads((out / "bench.json").read_text()) == result
+    row = result["render"]["320x240"]
+    for key in ("ms_per_frame", "peer_ms_per_frame", "backend_ms_per_frame", "speedup"):
+        assert row[key] > 0
+    assert row["frames"] == 2  # one stereo capture
+    assert row["speedup"] == pytest.approx(row["peer_ms_per_frame"] / row["ms_per_frame"])
+    sheet = cv2.imread(str(out / "fast_vs_lit.png"))
+    assert sheet.shape[1] == 2 * 640 + 8 and sheet.shape[0] > 480
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--resolutions", "300x200"], "300x200"),
+        (["--frames", "0"], "--frames"),
+        (["--sections", "nope"], "render"),
+        (["--scene", "nope"], "nope"),
+    ],
+)
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, message):
+    out = tmp_path / "bench"
+    rc = cli_main.main(["bench", "--out", str(out), *argv])
+    _, err = capsys.readouterr()
+    assert rc == 2 and message in err
+    assert not out.exists()
