@@ -219,13 +219,34 @@ class Perception:
             raise RuntimeError(
                 f"no tracker for camera {frame.camera!r}; call start_tracking() with a detection"
             )
-        st = pf.step(_check_image(frame.image))
+        rgb = _check_image(frame.image)
+        st = pf.step(rgb)
+        center = st.center_px
+        if not st.lost:
+            center = self._refine_track(rgb, st) or center
         return TrackResult(
             camera=frame.camera,
-            center_px=st.center_px,
-            bearing=pixel_bearing(st.center_px, frame.T_robot_cam, frame.intrinsics),
+            center_px=center,
+            bearing=pixel_bearing(center, frame.T_robot_cam, frame.intrinsics),
             state=st,
         )
+
+    def _refine_track(self, rgb: np.ndarray, st: TrackState) -> tuple[float, float] | None:
+        """Centroid of the target model's pixels in the tracker's window (1.5x), or None
+        when too few of them are there. The histogram likelihood is flat within a pixel
+        or two of the optimum; the colour centroid is not."""
+        h, w = rgb.shape[:2]
+        u, v = st.center_px
+        hx, hy = 1.5 * st.half_size_px[0], 1.5 * st.half_size_px[1]
+        x0, x1 = max(0, int(u - hx)), min(w, int(u + hx) + 2)
+        y0, y1 = max(0, int(v - hy)), min(h, int(v + hy) + 2)
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            return None
+        like = self.model.pixel_llr(np.ascontiguousarray(rgb[y0:y1, x0:x1]))
+        ys, xs = np.nonzero(like > self.model.pixel_llr_min)
+        if xs.size < self.model.min_area_px:
+            return None
+        return float(xs.mean()) + x0, float(ys.mean()) + y0
 
 
 def _box_distance(bbox: tuple[int, int, int, int], u: float, v: float) -> float:

@@ -3,9 +3,10 @@
 Pixel-wise colour evidence is ragged at the target's edge, misses its specular highlight
 and lets single noisy pixels in or out. SLIC (``cv2.ximgproc.createSuperpixelSLIC``, SLICO
 variant, in Lab) on a window around the candidate groups pixels that belong together; a
-superpixel joins the target when most of its pixels are target-like, and the refined
-centre is the centroid of those superpixels' target-like pixels plus their unclassified
-interior (highlights), all in full-image pixel coordinates (OpenCV convention).
+superpixel joins the target when most of its pixels are target-like (stray target-like
+pixels in background superpixels stay out), the region is the target-like pixels of the
+chosen superpixels with the holes inside filled (the highlight), and the refined centre is
+its centroid, in full-image pixel coordinates (OpenCV convention).
 """
 
 from __future__ import annotations
@@ -66,9 +67,9 @@ def refine_region(
     chosen = frac > majority
     if not chosen.any():
         return None
-    region = chosen[labels]
-    # holes inside the region (highlights, noise) belong to it; background around it does not
-    region = _fill_holes(region)
+    # the chosen superpixels' target-like pixels (edge superpixels straddle the background:
+    # their background pixels stay out), then holes inside (highlights, noise) filled in
+    region = _fill_holes(chosen[labels] & tl)
     ys, xs = np.nonzero(region)
     return RefinedRegion(
         center_px=(float(xs.mean()) + x0, float(ys.mean()) + y0),

@@ -156,10 +156,9 @@ class TargetModel:
 
 
 def _smooth_hs(p: np.ndarray) -> np.ndarray:
-    """Blur a histogram with [1/4, 1/2, 1/4] along saturation and (circularly) along hue;
-    the dark bin stays as it is."""
+    """Blur a histogram with [1/4, 1/2, 1/4] along saturation (lighting and shading change
+    saturation; hue, the discriminative part, is left sharp); the dark bin stays as it is."""
     hs = p[:DARK_BIN].reshape(H_BINS, S_BINS)
-    hs = 0.5 * hs + 0.25 * (np.roll(hs, 1, 0) + np.roll(hs, -1, 0))
     padded = np.pad(hs, ((0, 0), (1, 1)), mode="edge")
     hs = 0.5 * hs + 0.25 * (padded[:, :-2] + padded[:, 2:])
     out = p.copy()
@@ -176,7 +175,7 @@ def learn_target_model(
 
     The mask is eroded by `erode_px` for the target histogram and dilated by as much for
     the background one, so mixed edge pixels teach neither. The target's histogram is
-    smoothed over neighbouring hue and saturation bins (it generalises to slightly other
+    smoothed over neighbouring saturation bins (it generalises to slightly other
     lighting); `floor` is the probability floor of every bin of both classes.
     """
     h_t = np.zeros(N_BINS)

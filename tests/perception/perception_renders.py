@@ -39,25 +39,39 @@ def render_views(
     offset_deg: tuple[float, float] = (14.0, 9.0),
     mask: bool = True,
     resolution: str = "320x240",
+    near_distractors: bool = False,
 ) -> list[View]:
     """`n` synchronous stereo views of `scene`. With a target: the target stands on the
     ground at a random place ahead and the cameras look near it (random offsets, so it
-    lands anywhere in the image). Without: the target is moved far behind the robot."""
+    lands anywhere in the image). Without: the target is moved far behind the robot.
+    `near_distractors`: the target stands 0.8-2.5 m from one of the scene's distractor
+    objects and the cameras look between the two, so both are in view."""
     rng = np.random.default_rng([seed, 7])
     rig = SimRig(scene=scene, resolution=resolution, seed=seed, backend="pyrender")
     hf = rig.scene.terrain
     r_t = rig.scene.target.size_m / 2
+    objects = [p.T_world_part[:3, 3] for p in rig.scene.parts if p.material == "distractor"]
     views = []
     try:
         for _ in range(n):
             d = rng.uniform(*distance_m)
             az = rng.uniform(-0.5, 0.5)
             x, y = d * math.cos(az), d * math.sin(az)
+            look = np.array([x, y])
+            if near_distractors and objects:
+                o = objects[int(rng.integers(len(objects)))]
+                a = rng.uniform(0, 2 * math.pi)
+                x, y = (
+                    o[0] + rng.uniform(0.8, 2.5) * math.cos(a),
+                    o[1] + rng.uniform(0.8, 2.5) * math.sin(a),
+                )
+                look = 0.5 * (np.array([x, y]) + o[:2])
             if with_target:
                 rig.set_target((x, y, float(hf.height_at(x, y)) + r_t))
             else:
                 rig.set_target((-12.0, 0.0, float(hf.height_at(-12.0, 0.0)) + r_t))
-            pan, tilt = aim_joints(np.array([x, y, float(hf.height_at(x, y)) + r_t]))
+            lx, ly = look
+            pan, tilt = aim_joints(np.array([lx, ly, float(hf.height_at(lx, ly)) + r_t]))
             pan += math.radians(rng.uniform(-offset_deg[0], offset_deg[0]))
             tilt += math.radians(rng.uniform(-offset_deg[1], offset_deg[1]))
             tilt = min(max(tilt, -0.9), 0.3)
