@@ -7,7 +7,8 @@ them with ``--sections a,b`` (default: `DEFAULT_SECTIONS`). To add one (e.g. "bl
 any options it needs in `register`, and document its keys in its docstring.
 
 Timings are wall-clock on this machine; other processes sharing the cores slow them down,
-so each figure is the median over frames (the mean is given beside it).
+so each figure is the median over frames (the mean is given beside it), and variants that
+are compared take turns frame by frame.
 """
 
 from __future__ import annotations
@@ -59,27 +60,38 @@ def _target_path(compiled) -> Callable[[float], tuple[float, float, float]]:
     return at
 
 
-def _capture_timings(rig, frames: int) -> dict:
+def _interleaved_timings(rigs: dict[str, object], frames: int) -> dict[str, dict]:
+    """Time `frames` stereo captures of every rig, taking turns frame by frame so that
+    load from other processes falls on all of them alike."""
     from hw.interface import TruthRequest
 
     truth = TruthRequest(target=True, mask=False, depth=False)  # the closed-loop request
-    for _ in range(WARMUP_CAPTURES):
-        rig.capture(truth=truth)
-    render_s = _timed_backend(rig)
-    per_capture = []
+    for rig in rigs.values():
+        for _ in range(WARMUP_CAPTURES):
+            rig.capture(truth=truth)
+    render_s = {k: _timed_backend(rig) for k, rig in rigs.items()}
+    wall = {k: [] for k in rigs}
+    cpu = {k: [] for k in rigs}
+    n_cam = {}
     for _ in range(frames):
-        t0 = time.perf_counter()
-        out = rig.capture(truth=truth)
-        per_capture.append(time.perf_counter() - t0)
-    n_cam = len(out)
-    per_frame_ms = [1e3 * s / n_cam for s in per_capture]
-    return {
-        "ms_per_frame": statistics.median(per_frame_ms),
-        "mean_ms_per_frame": statistics.fmean(per_frame_ms),
-        "backend_ms_per_frame": 1e3 * statistics.median(render_s),
-        "ms_per_stereo_capture": 1e3 * statistics.median(per_capture),
-        "frames": frames * n_cam,
-    }
+        for k, rig in rigs.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = rig.capture(truth=truth)
+            wall[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)
+            n_cam[k] = len(out)
+    result = {}
+    for k in rigs:
+        per_frame_ms = [1e3 * s / n_cam[k] for s in wall[k]]
+        result[k] = {
+            "ms_per_frame": statistics.median(per_frame_ms),
+            "mean_ms_per_frame": statistics.fmean(per_frame_ms),
+            "cpu_ms_per_frame": 1e3 * statistics.median(cpu[k]) / n_cam[k],
+            "backend_ms_per_frame": 1e3 * statistics.median(render_s[k]),
+            "ms_per_stereo_capture": 1e3 * statistics.median(wall[k]),
+            "frames": frames * n_cam[k],
+        }
+    return result
 
 
 #: backend options of the timed variants, by key prefix ("" is the product, "peer_" the peer)
@@ -96,7 +108,8 @@ def bench_render(args: argparse.Namespace, out_dir: Path) -> dict:
     truth: target centre, bbox, visibility, bearing; no mask or depth) with the fast
     pyrender backend, and the same geometry through pyrender's default lit shader as the
     peer (pyrender's defaults: 4x multisampling). Keys per resolution: ms_per_frame (one
-    camera image, median), peer_ms_per_frame, speedup, mean_ms_per_frame,
+    camera image, median wall time), peer_ms_per_frame, speedup, mean_ms_per_frame,
+    cpu_ms_per_frame (this process's CPU time, llvmpipe's threads included),
     backend_ms_per_frame (the renderer alone), ms_per_stereo_capture and their peer_ twins;
     the same for two cross-checks that separate the two savings, fast_msaa4_ (the fast
     path with 4x multisampling) and lit_no_msaa_ (the lit shader without it). Writes
@@ -110,22 +123,25 @@ def bench_render(args: argparse.Namespace, out_dir: Path) -> dict:
         raise CliError(f"--scene: {exc}") from None
     figures: dict[str, dict] = {}
     for res in args.resolutions:
-        row: dict[str, float] = {}
-        for prefix, options in VARIANTS.items():
-            rig = SimRig(
-                resolution=res,
-                seed=args.seed,
-                compiled=compiled,
-                backend="pyrender",
-                backend_options=options,
-            )
-            rig.set_target_trajectory(_target_path(compiled))
-            try:
-                timings = _capture_timings(rig, args.frames)
-            finally:
+        rigs = {}
+        try:
+            for prefix, options in VARIANTS.items():
+                rigs[prefix] = SimRig(
+                    resolution=res,
+                    seed=args.seed,
+                    compiled=compiled,
+                    backend="pyrender",
+                    backend_options=options,
+                )
+                rigs[prefix].set_target_trajectory(_target_path(compiled))
+            timings = _interleaved_timings(rigs, args.frames)
+        finally:
+            for rig in rigs.values():
                 rig.close()
-            row.update({prefix + k: v for k, v in timings.items() if k != "frames"})
-            row["frames"] = timings["frames"]
+        row: dict[str, float] = {}
+        for prefix, t in timings.items():
+            row.update({prefix + k: v for k, v in t.items() if k != "frames"})
+        row["frames"] = timings[""]["frames"]
         row["speedup"] = row["peer_ms_per_frame"] / row["ms_per_frame"]
         figures[res] = row
     figures["side_by_side"] = str(_side_by_side(compiled, args.seed, out_dir / "fast_vs_lit.png"))

@@ -70,6 +70,29 @@ class _FloatRenderer(pyrender.Renderer):
         self.color_format = color_format
         self.read_depth = False
         self.read_alpha = False
+        self._max_lights: dict[int, list[int]] = {}
+
+    # per-frame overheads of pyrender's own versions: a LAPACK 4x4 inverse (about 1 ms when
+    # BLAS threads compete with llvmpipe's) and a GL state query per primitive
+
+    def _get_camera_matrices(self, scene):
+        node = scene.main_camera_node
+        if node is None:
+            raise ValueError("cannot render a scene without a camera")
+        P = node.camera.get_projection_matrix(
+            width=self.viewport_width, height=self.viewport_height
+        )
+        pose = scene.get_pose(node)
+        V = np.eye(4)
+        V[:3, :3] = pose[:3, :3].T
+        V[:3, 3] = -pose[:3, :3].T @ pose[:3, 3]  # the camera pose is rigid
+        return V, P
+
+    def _compute_max_n_lights(self, flags):
+        key = int(flags & pyrender.RenderFlags.SHADOWS_ALL)
+        if key not in self._max_lights:
+            self._max_lights[key] = super()._compute_max_n_lights(flags)
+        return list(self._max_lights[key])
 
     def _configure_main_framebuffer(self):
         dims = (self.viewport_width, self.viewport_height)
