@@ -16,11 +16,16 @@ those points that see the sun. The moving target casts no shadow on the static p
 Outputs (see synth.backend.RenderOutput):
 - radiance: the colour buffer is floating point (not pyrender's 8-bit one), so the linear
   radiance keeps its precision for the sensor model, which applies the sRGB curve;
-- mask: free. Static parts and the sky write alpha 1 and the target alpha 0, so the
-  multisample-resolved alpha of the same pass gives the target's visible pixels (depth-
-  tested, so occlusion counts): a pixel belongs to the target when at least half of its
-  samples do;
+- mask: free, no second pass. Static parts and the sky write alpha 1 and the target
+  alpha 0, so the alpha of the same depth-tested pass gives the target's visible pixels,
+  occlusion included: a pixel is the target's when its centre sample is (with MSAA, when
+  at least half its samples are). Read back only when asked for;
 - depth: read back and linearised only when asked for.
+
+Anti-aliasing: llvmpipe's MSAA roughly doubles the frame time, so the fast path renders
+one sample per pixel and applies a small normalised reconstruction filter to the radiance
+(`pixel_filter_px`, 0.5 px standard deviation, ~0.2 ms at 320x240), which smooths
+staircase edges without moving anything (mask and depth stay unfiltered).
 
 ``lit=True`` renders the same geometry through pyrender's default lit shader instead
 (MetallicRoughness materials with the albedo, a DirectionalLight for the sun, ambient
