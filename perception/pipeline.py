@@ -9,7 +9,8 @@ Search frame (the paper's recognition stage):
 3. the pre-learned target model marks target-coloured pixel regions; the first focus
    (in rank order) with an accepted region within its focus radius names the target. No
    accepted region near any focus: no target;
-4. SLIC superpixels around that region refine its extent and centre;
+4. SLIC superpixels around that region refine its extent and centre (a region that
+   keeps fewer than the model's minimum pixels is no target: the next focus is tried);
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range from
    the ground under the region.
 
@@ -52,6 +53,8 @@ class Detection:
     bbox_px: tuple[int, int, int, int] | None = None
     bearing: Bearing | None = None
     range_mono_m: float | None = None
+    #: the region touches the image border: part of the target may be outside the image
+    truncated: bool = False
     #: rank of the attention focus that found the target (None: not found)
     focus_rank: int | None = None
     foci: tuple[Focus, ...] = field(default=(), compare=False)
@@ -65,6 +68,7 @@ class Detection:
             "bearing_deg": self.bearing.to_json() if found else None,
             "confidence": self.confidence,
             "bbox_px": list(self.bbox_px) if found else None,
+            "truncated": self.truncated,
             "range_mono_m": self.range_mono_m,
             "focus_rank": self.focus_rank,
             "foci_px": [[f.u, f.v, f.saliency] for f in self.foci],
@@ -146,17 +150,20 @@ class Perception:
                 continue
             best = max(near, key=self.model.confidence)
             ref = refine_region(rgb, llr > self.model.pixel_llr_min, best.bbox)
-            if ref is None:
-                continue
+            if ref is None or ref.area_px < self.model.min_area_px:
+                continue  # target-coloured pixels that no superpixel of the target holds
             bearing = pixel_bearing(ref.center_px, frame.T_robot_cam, frame.intrinsics)
             bottom = (ref.center_px[0], float(ref.bbox[3]) + 0.5)
             gp = ground_point(ref.center_px, bottom, frame.T_robot_cam, frame.intrinsics)
             rng = None
             if gp is not None:
                 rng = float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3]))
+            x0, y0, x1, y1 = ref.bbox
+            h, w = rgb.shape[:2]
             return Detection(
                 camera=frame.camera,
                 detected=True,
+                truncated=x0 <= 0 or y0 <= 0 or x1 >= w - 1 or y1 >= h - 1,
                 confidence=self.model.confidence(best),
                 center_px=ref.center_px,
                 bbox_px=ref.bbox,

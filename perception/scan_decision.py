@@ -1,12 +1,13 @@
 """The scan decision: which image of a search scan holds the target, where, how sure.
 
 A search scan is several exposures (both cameras, several neck and pan positions). Each
-frame is searched on its own (`Perception.detect`); the decision takes the detection
-with the highest confidence. The target may show in two frames (neighbouring slots
-overlap by delta, and both eyes may see it): those agree on the bearing, which is
-reported from the most confident one. The decision's confidence is that detection's,
-lowered when another frame names a different direction with similar confidence (an
-ambiguous scan). No detection anywhere: the target is not in the scanned region.
+frame is searched on its own (`Perception.detect`); the decision takes the detection with
+the highest confidence, preferring one that the image border does not cut. The target may
+show in two frames (neighbouring slots overlap by delta, and both eyes may see it): those
+agree on the bearing, which is reported from the chosen one. The decision's confidence is
+that detection's, lowered when another frame names a different direction with similar
+confidence (an ambiguous scan). No detection anywhere: the target is not in the scanned
+region.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def decide_scan(frames: Sequence[Frame], perception: Perception) -> ScanDecision
     hits = [i for i, d in enumerate(dets) if d.detected]
     if not hits:
         return ScanDecision(found=False, confidence=0.0, detections=dets)
-    best = max(hits, key=lambda i: dets[i].confidence)
+    # a target cut by the image border has a biased centre: prefer a frame that holds it whole
+    best = max(hits, key=lambda i: (not dets[i].truncated, dets[i].confidence))
     b = dets[best].bearing
     rival = 0.0
     for i in hits:
