@@ -293,3 +293,21 @@ def test_bad_options_and_views_name_the_value(scene, backend):
     bad = Intrinsics(K.width, K.height, K.fx, K.fy, K.cx, K.cy, 6.0, K.pixel_m, (0.1, 0, 0, 0, 0))
     with pytest.raises(ValueError, match="distortion"):
         backend.render(RenderView(_camera(), bad, make_T()))
+
+
+def test_rotated_target_is_rebaked(backend):
+    """A target pose with a new rotation re-bakes its lighting in the new frame: a sphere
+    turned by 90 degrees looks the same, lit from the same side."""
+    K = _intrinsics("640x480", 36.0)
+    T_wc = _camera(pitch=-0.3)
+    c = _point_at_pixel(T_wc, K, (320, 240), 6.0)
+    plain = backend.render(RenderView(T_wc, K, make_T(t=c), want_mask=True))
+    turned = backend.render(RenderView(T_wc, K, make_T(rot_z(math.pi / 2), c), want_mask=True))
+    assert backend._target_R is not None and np.allclose(backend._target_R, rot_z(math.pi / 2))
+    both = plain.mask & turned.mask
+    assert both.sum() > 0.98 * plain.mask.sum()
+    diff = np.abs(plain.radiance[both] - turned.radiance[both]).mean()
+    assert diff < 0.01 * plain.radiance[both].mean()
+    # and the unrotated pose again
+    again = backend.render(RenderView(T_wc, K, make_T(t=c)))
+    np.testing.assert_allclose(again.radiance, plain.radiance, atol=1e-6)
