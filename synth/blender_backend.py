@@ -9,9 +9,10 @@ hand passes to Python in background mode (the Viewer node is disabled headless).
 Truth comes from Blender's own passes: depth from the Z pass (Cycles writes the distance
 along the camera's optical axis, i.e. OpenCV z, in metres) and the mask from the object
 index pass (`MeshPart.object_index` -> ``pass_index``). Cycles writes both from each
-pixel's *first* camera sample, which lands at a random point of the pixel filter (and of
-the aperture when depth of field is on), so edge pixels are classified by a point near the
-pixel centre rather than exactly at it.
+pixel's first camera sample; measured, its masks equal pyrender's pixel-centre masks pixel
+for pixel (tests/synth/test_blender_backend.py), whatever the sample count. With depth of
+field on, that first ray may leave from anywhere on the aperture, so truth for a blurred
+(out of focus) target is that ray's view of it.
 
 Radiance is linear float RGB, 1.0 = a white Lambertian surface facing the full sun (no view
 transform, no dithering); `synth.sensor` makes the 8-bit image.
@@ -88,11 +89,11 @@ PRESETS: dict[str, QualityPreset] = {
     ),
     "validation": QualityPreset(
         name="validation",
-        samples=128,
+        samples=64,
         adaptive_threshold=0.02,
         denoise=True,
-        max_bounces=6,
-        diffuse_bounces=3,
+        max_bounces=4,
+        diffuse_bounces=2,
         glossy_bounces=2,
         transmission_bounces=2,
         dof=True,
@@ -259,7 +260,7 @@ class BlenderBackend(Backend):
             c.denoiser = "OPENIMAGEDENOISE"
             c.denoising_use_gpu = False
             c.denoising_input_passes = "RGB_ALBEDO_NORMAL"
-            c.denoising_prefilter = "ACCURATE"
+            c.denoising_prefilter = "FAST"
         c.max_bounces = p.max_bounces
         c.diffuse_bounces = p.diffuse_bounces
         c.glossy_bounces = p.glossy_bounces

@@ -239,3 +239,24 @@ def test_deterministic_for_seed_and_preset_without_new_datablocks(sand_scene):
         fresh.close()
     assert other.tobytes() != images["draft"].tobytes(), "the seed should change the noise"
     assert images["validation"].tobytes() != images["draft"].tobytes()
+
+
+def test_render_command_with_blender_backend(tmp_path):
+    import json
+
+    import cv2
+
+    from cli.main import main
+
+    out = tmp_path / "cap"
+    args = ["render", "--backend", "blender", "--preset", "draft", "--scene", "flat"]
+    args += ["--resolution", "320x240", "--pan-deg", "-3,3", "--out", str(out)]
+    assert main(args) == 0
+    cap = json.loads((out / "capture.json").read_text())
+    assert cap["backend"] == "blender"
+    for side in ("left", "right"):
+        image = cv2.imread(str(out / f"{side}.png"))
+        mask = cv2.imread(str(out / f"{side}_mask.png"), cv2.IMREAD_GRAYSCALE) > 0
+        assert image.shape == (240, 320, 3) and mask.sum() > 50
+        centre = cap["cameras"][side]["target"]["center_px"]
+        assert np.linalg.norm(_centroid_uv(mask) - centre) < 0.5
