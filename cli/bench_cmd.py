@@ -194,8 +194,18 @@ def _side_by_side(compiled, seed: int, path: Path) -> Path:
     return path
 
 
+def bench_perception(args: argparse.Namespace, out_dir: Path) -> dict:
+    """Perception speed by stage and per frame, one core (keys: cli/bench_perception.py)."""
+    from cli.bench_perception import bench_perception as section
+
+    return section(args, out_dir)
+
+
 #: every section `chameleon bench` knows, by name
-SECTIONS: dict[str, Callable[[argparse.Namespace, Path], dict]] = {"render": bench_render}
+SECTIONS: dict[str, Callable[[argparse.Namespace, Path], dict]] = {
+    "render": bench_render,
+    "perception": bench_perception,
+}
 DEFAULT_SECTIONS = ("render",)
 
 
