@@ -260,3 +260,45 @@ def test_render_command_with_blender_backend(tmp_path):
         assert image.shape == (240, 320, 3) and mask.sum() > 50
         centre = cap["cameras"][side]["target"]["center_px"]
         assert np.linalg.norm(_centroid_uv(mask) - centre) < 0.5
+
+
+def _edge_width_px(radiance: np.ndarray, centre_uv: np.ndarray, radius_px: float) -> float:
+    """Pixels the target's left silhouette edge takes to rise from 20 % to 80 % redness,
+    along the rows through its centre."""
+    u, v = np.round(centre_uv).astype(int)
+    red = radiance[v - 2 : v + 3, :, 0] - radiance[v - 2 : v + 3, :, 1]
+    profile = red.mean(axis=0)[: u + 1]
+    lo = np.median(profile[: int(u - radius_px - 20)])
+    hi = profile[u - 3 : u + 1].mean()
+    p = (profile - lo) / (hi - lo)
+    return float(np.sum((p > 0.2) & (p < 0.8)))
+
+
+def test_depth_of_field_blurs_a_target_nearer_than_min_focus(sand_scene):
+    """Focus follows the target but never nearer than 1.3 m: a 3 cm target at 0.6 m blurs
+    through a 20 mm f/1.6 lens (a blur disc of ~18 px), the same target at 3 m stays sharp."""
+    part = sand_scene.target_part
+    size_m = 0.03
+    small = dataclasses.replace(part, vertices=part.vertices * (size_m / sand_scene.target.size_m))
+    parts = [small if p is part else p for p in sand_scene.parts]
+    scene = dataclasses.replace(sand_scene, parts=parts)
+    intr = intrinsics_for(RigSpec(), 20.0, "320x240")
+    eye = np.array([0.0, 0.0, 1.5])
+    T_world_cam = _look_at(eye, eye + [1.0, 0.0, 0.1])
+    widths = {}
+    for dof in (False, True):
+        backend = BlenderBackend(scene, "draft", samples=16, dof=dof)
+        try:
+            for d in (0.6, 3.0):
+                p_world = (T_world_cam @ np.r_[0.0, 0.0, d, 1.0])[:3]
+                out = backend.render(RenderView(T_world_cam, intr, make_T(t=p_world)))
+                radius_px = size_m / 2 / d * intr.fx
+                centre = np.array([intr.cx, intr.cy])
+                widths[dof, d] = _edge_width_px(out.radiance, centre, radius_px)
+                if dof:
+                    assert backend.cam.data.dof.focus_distance == pytest.approx(max(d, 1.3))
+        finally:
+            backend.close()
+    assert widths[False, 0.6] <= 2 and widths[False, 3.0] <= 2, widths
+    assert widths[True, 3.0] <= 2, widths
+    assert widths[True, 0.6] >= 5, widths
