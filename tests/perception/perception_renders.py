@@ -1,6 +1,7 @@
 """Rendered test material for perception: frames of the simulated rig with known truth.
 
-Nothing is cached on disk; suites are rendered in memory at 320x240 (pyrender).
+Nothing is cached on disk; suites are rendered in memory at 320x240 (pyrender unless a
+test asks for Blender).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ def render_views(
     mask: bool = True,
     resolution: str = "320x240",
     near_distractors: bool = False,
+    backend: str = "pyrender",
 ) -> list[View]:
     """`n` synchronous stereo views of `scene`. With a target: the target stands on the
     ground at a random place ahead and the cameras look near it (random offsets, so it
@@ -47,7 +49,7 @@ def render_views(
     `near_distractors`: the target stands 0.8-2.5 m from one of the scene's distractor
     objects and the cameras look between the two, so both are in view."""
     rng = np.random.default_rng([seed, 7])
-    rig = SimRig(scene=scene, resolution=resolution, seed=seed, backend="pyrender")
+    rig = SimRig(scene=scene, resolution=resolution, seed=seed, backend=backend)
     hf = rig.scene.terrain
     r_t = rig.scene.target.size_m / 2
     objects = [p.T_world_part[:3, 3] for p in rig.scene.parts if p.material == "distractor"]
