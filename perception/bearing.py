@@ -7,9 +7,9 @@
 - `stereo_point`: both eyes' (u, v) -> the 3-D point in the robot frame by linear
   triangulation (`cv2.triangulatePoints`, float64) with each camera's projection matrix
   ``K [R | t]`` of ``T_cam_robot``.
-- `ground_point`: one eye only: the ray through the bottom of the target's region meets
-  the ground plane (robot z = 0, the plane of the wheels); the target's centre is taken
-  straight above that contact point on the ray through its centre.
+- `ground_point`: one eye only: the target rests on the ground plane (in the robot frame,
+  one wheel radius below the axle), so its centre is one radius above it; the radius follows from
+  the angle the target subtends, the centre from the ray through its image centre.
 """
 
 from __future__ import annotations
@@ -78,25 +78,35 @@ def stereo_point(
     return (X[:3, 0] / X[3, 0]).astype(np.float64)
 
 
+def angular_radius(
+    uv_center: tuple[float, float], width_px: float, T_robot_cam: np.ndarray, intr: Intrinsics
+) -> float:
+    """Half the angle (rad) subtended by `width_px` pixels centred on `uv_center` (row)."""
+    u, v = uv_center
+    pts = undistort_px(np.array([[u - width_px / 2, v], [u + width_px / 2, v]]), intr)
+    r = intr.rays(pts)
+    return 0.5 * float(np.arccos(np.clip(r[0] @ r[1], -1.0, 1.0)))
+
+
 def ground_point(
     uv_center: tuple[float, float],
-    uv_bottom: tuple[float, float],
+    radius_rad: float,
     T_robot_cam: np.ndarray,
     intr: Intrinsics,
     ground_z_m: float = 0.0,
 ) -> np.ndarray | None:
-    """Monocular target centre (robot frame, m) from the ground under it, or None when the
-    ray through the region's bottom does not meet the ground ahead of the camera."""
-    o, d = pixel_ray_robot(undistort_px(uv_bottom, intr), T_robot_cam, intr)
+    """Monocular target centre (robot frame, m) for a round target resting on the ground.
+
+    The centre lies on the ray through `uv_center` at distance D, its radius R is seen
+    under `radius_rad` (R = D sin a) and it rests on the ground plane z = `ground_z_m`
+    (robot frame), so its centre is R above it:
+    ``o_z + D d_z = ground_z + D sin a``, i.e. ``D = (o_z - ground_z) / (sin a - d_z)``.
+    None when the ray does not meet such a point ahead of the camera.
+    """
+    o, d = pixel_ray_robot(undistort_px(uv_center, intr), T_robot_cam, intr)
     d = d[0]
-    if d[2] >= -1e-6:
+    den = math.sin(radius_rad) - d[2]
+    height = o[2] - ground_z_m
+    if den <= 1e-9 or height <= 0:
         return None
-    t = (ground_z_m - o[2]) / d[2]
-    contact = o + t * d
-    horiz = float(np.hypot(contact[0] - o[0], contact[1] - o[1]))
-    _, dc = pixel_ray_robot(undistort_px(uv_center, intr), T_robot_cam, intr)
-    dc = dc[0]
-    dc_h = float(np.hypot(dc[0], dc[1]))
-    if dc_h < 1e-9:
-        return None
-    return o + dc * (horiz / dc_h)
+    return o + d * (height / den)

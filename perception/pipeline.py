@@ -11,8 +11,9 @@ Search frame (the paper's recognition stage):
    accepted region near any focus: no target;
 4. SLIC superpixels around that region refine its extent and centre (a region that
    keeps fewer than the model's minimum pixels is no target: the next focus is tried);
-5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range from
-   the ground under the region.
+5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
+   from the ground under the target (it rests on the plane of the wheels' contacts, one
+   wheel radius below the robot frame; its apparent width gives its radius).
 
 Stereo: both eyes' detections triangulate to a robot-frame point and a range from the
 midpoint of the two optical centres. Tracking: a colour particle filter per camera,
@@ -31,8 +32,15 @@ import cv2
 import numpy as np
 
 from hw.interface import Frame
+from hw.spec import RigSpec
 from perception.attention import Focus, winner_take_all
-from perception.bearing import Bearing, ground_point, pixel_bearing, stereo_point
+from perception.bearing import (
+    Bearing,
+    angular_radius,
+    ground_point,
+    pixel_bearing,
+    stereo_point,
+)
 from perception.hc_saliency import hc_saliency
 from perception.itti_saliency import itti_saliency
 from perception.superpixels import refine_region
@@ -114,8 +122,11 @@ class Perception:
         n_foci: int = 6,
         seed: int = 0,
         tracker_config: TrackerConfig | None = None,
+        spec: RigSpec | None = None,
     ):
         self.model = model if model is not None else TargetModel.load()
+        #: the ground plane in the robot frame: the robot frame sits on the drive axle
+        self.ground_z_m = -(spec or RigSpec()).geometry.wheel_radius_m
         self.n_foci = n_foci
         self.seed = seed
         self.tracker_config = tracker_config
@@ -153,8 +164,11 @@ class Perception:
             if ref is None or ref.area_px < self.model.min_area_px:
                 continue  # target-coloured pixels that no superpixel of the target holds
             bearing = pixel_bearing(ref.center_px, frame.T_robot_cam, frame.intrinsics)
-            bottom = (ref.center_px[0], float(ref.bbox[3]) + 0.5)
-            gp = ground_point(ref.center_px, bottom, frame.T_robot_cam, frame.intrinsics)
+            width = float(ref.bbox[2] - ref.bbox[0] + 1)
+            alpha = angular_radius(ref.center_px, width, frame.T_robot_cam, frame.intrinsics)
+            gp = ground_point(
+                ref.center_px, alpha, frame.T_robot_cam, frame.intrinsics, self.ground_z_m
+            )
             rng = None
             if gp is not None:
                 rng = float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3]))

@@ -13,7 +13,13 @@ from hw.kinematics import RigKinematics, bearing_to_point
 from hw.optics import intrinsics_for
 from hw.spec import RigSpec
 from hw.transforms import apply_T, invert_T
-from perception.bearing import ground_point, pixel_bearing, stereo_point, undistort_px
+from perception.bearing import (
+    angular_radius,
+    ground_point,
+    pixel_bearing,
+    stereo_point,
+    undistort_px,
+)
 
 SPEC = RigSpec()
 KIN = RigKinematics(SPEC)
@@ -83,14 +89,22 @@ def test_stereo_triangulates_the_point(seed):
     np.testing.assert_allclose(stereo_point(tuple(ul), tuple(ur), Tl, Tr, il, ir), point, atol=1e-7)
 
 
-def test_ground_point_puts_the_centre_above_the_contact():
+def test_ground_point_of_a_ball_on_the_ground():
     j = JointState(left_tilt_rad=-0.2, left_pan_rad=0.1)
     T = KIN.T_robot_cam(j, "left")
     intr = intrinsics_for(SPEC, 6.0, "320x240")
-    centre = np.array([4.0, -0.3, 0.15])
-    contact = np.array([4.0, -0.3, 0.0])
-    p = ground_point(tuple(project(centre, T, intr)), tuple(project(contact, T, intr)), T, intr)
+    ground_z, radius = -0.1, 0.15
+    centre = np.array([4.0, -0.3, ground_z + radius])
+    o = T[:3, 3]
+    alpha = math.asin(radius / np.linalg.norm(centre - o))
+    p = ground_point(tuple(project(centre, T, intr)), alpha, T, intr, ground_z)
     np.testing.assert_allclose(p, centre, atol=1e-9)
+    # the angular radius of a projected width
+    uv = project(centre, T, intr)
+    assert angular_radius(tuple(uv), 2 * intr.fx * math.tan(alpha), T, intr) == pytest.approx(
+        alpha,
+        rel=1e-2,  # off the axis a width in pixels spans a little less angle
+    )
     # a ray above the horizon never meets the ground
     up = tuple(project(np.array([4.0, 0.0, 3.0]), T, intr))
-    assert ground_point(up, up, T, intr) is None
+    assert ground_point(up, 0.01, T, intr, ground_z) is None

@@ -51,15 +51,24 @@ def test_detection_rate_and_bearing_error(scene, perception):
     views = render_views(scene, seed=31, n=60)
     frames = [f for v in views for f in v.frames.values() if big_enough(f)]
     assert len(frames) >= 100, "the suite must hold enough frames with the target in view"
-    found, errs = 0, []
+    found, errs, mono = 0, [], []
     for f in frames:
         d = perception.detect(f)
         if d.detected:
             found += 1
             errs.append(angle_error_deg(d.bearing, f.truth.target))
+            if d.range_mono_m is not None:
+                mono.append(abs(d.range_mono_m - f.truth.target.range_m) / f.truth.target.range_m)
     rate = found / len(frames)
     errs = np.array(errs)
     med, p95 = float(np.median(errs)), float(np.percentile(errs, 95))
+    mono_med, mono_p95 = float(np.median(mono)), float(np.percentile(mono, 95))
+    print(
+        f"\n{scene}: monocular ground-plane range error median {100 * mono_med:.1f} %, "
+        f"p95 {100 * mono_p95:.1f} % ({len(mono)} frames)"
+    )
+    if scene == "flat":  # on sand the ground under the target is not the wheels' plane
+        assert mono_med <= 0.05 and mono_p95 <= 0.10
     print(
         f"\n{scene}: detected {found}/{len(frames)}; bearing error median {med:.3f} deg, "
         f"p95 {p95:.3f} deg, max {errs.max():.3f} deg"
