@@ -17,7 +17,9 @@ Search frame (the paper's recognition stage):
 
 Stereo: both eyes' detections triangulate to a robot-frame point and a range from the
 midpoint of the two optical centres. Tracking: a colour particle filter per camera,
-started from a detection.
+started from a detection; each frame's centre is the filter's estimate refined by the
+centroid of the target model's pixels in the filter's window (the histogram likelihood
+is flat within a pixel or two of the optimum), and the bearing follows from it.
 
 Perception reads `frame.image`, `frame.intrinsics`, `frame.T_robot_cam` and
 `frame.joints` only: never `frame.truth`.
