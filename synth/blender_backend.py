@@ -39,7 +39,7 @@ from hw.spec import RigSpec
 from synth.backend import Backend, RenderOutput, RenderView
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart
 from synth.exr import read_exr
-from synth.gl_conventions import T_world_glcam
+from synth.gl_conventions import PIXEL_CENTRE_OFFSET_PX, T_world_glcam
 
 #: Cycles' sun strength (W/m^2) that makes a white Lambertian surface facing it render 1.0:
 #: its radiance is E / pi, measured in tests/synth/test_blender_backend.py.
@@ -136,8 +136,9 @@ def camera_shift(intr: Intrinsics) -> tuple[float, float]:
     at u + 0.5 from the left, v at H - (v + 0.5) from the bottom.
     """
     w, h = intr.width, intr.height
-    shift_x = (w / 2.0 - (intr.cx + 0.5)) / w
-    shift_y = ((intr.cy + 0.5) - h / 2.0) / w
+    half = PIXEL_CENTRE_OFFSET_PX
+    shift_x = (w / 2.0 - (intr.cx + half)) / w
+    shift_y = ((intr.cy + half) - h / 2.0) / w
     return shift_x, shift_y
 
 
