@@ -230,12 +230,18 @@ class BlenderBackend(Backend):
         self._build_world(bs)
         self._build_sun(bs)
         materials = _Materials(bpy, self.scene)
-        self.objects = {}
+        self.objects = []
+        self.target_obj = None
         for part in self.scene.parts:
             obj = _mesh_object(bpy, part, materials.get(part))
             bs.collection.objects.link(obj)
-            self.objects[part.name] = obj
-        self.target_obj = self.objects[self.scene.target_part.name]
+            self.objects.append(obj)
+            if part.object_index == INDEX_TARGET:
+                self.target_obj = obj
+        if self.target_obj is None:
+            raise BlenderError(
+                f"scene {self.scene.name!r} has no target part (object_index {INDEX_TARGET})"
+            )
         cam_data = bpy.data.cameras.new("camera")
         cam_data.sensor_fit = "HORIZONTAL"
         cam_data.clip_start, cam_data.clip_end = self.clip
