@@ -1,7 +1,8 @@
 """The Blender Cycles backend for real (bpy 5.0.1): geometry agrees with pyrender and with
 the projection, truth comes from Blender's passes, images are deterministic.
 
-Geometry-only checks render one sample per pixel: the depth and object-index passes come
+Nothing here is skipped: without bpy these tests fail with the install hint. Geometry-only
+checks render one sample per pixel: the depth and object-index passes come
 from the first sample, so more samples change nothing they measure.
 """
 
@@ -18,17 +19,14 @@ from hw.optics import intrinsics_for
 from hw.spec import RigSpec
 from hw.transforms import invert_T, make_T
 from synth.backend import RenderView
-from synth.compiled import MeshPart
-
-pytest.importorskip("bpy", reason="the Blender backend needs bpy (pip install -e .[blender])")
-
-from synth.blender_backend import (  # noqa: E402
+from synth.blender_backend import (
     PRESETS,
     SUN_STRENGTH_PER_UNIT_RADIANCE,
     BlenderBackend,
     BlenderError,
     import_bpy,
 )
+from synth.compiled import MeshPart
 
 pytestmark = pytest.mark.blender
 
@@ -113,7 +111,6 @@ def test_small_distant_target_centroid_on_projected_centre(sand_scene, focal_mm,
 
 def test_geometry_agrees_with_pyrender_at_640x480():
     """Same capture through both backends: masks, depth, K and poses agree."""
-    pytest.importorskip("pyrender")
     from synth.sim_rig import SimRig
 
     r = math.radians
