@@ -25,13 +25,20 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Learn the colour model of the target from example images and their target "
             "masks: rendered views of --scenes, plus any capture directories given."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("captures", nargs="*", help="capture directories with *_mask.png")
-    p.add_argument("--scenes", default="flat,sand", help="scenes to render examples of")
-    p.add_argument("--views", type=int, default=12, help="rendered stereo views per scene")
-    p.add_argument("--seed", type=int, default=1000, help="seed of the rendered examples")
-    p.add_argument("--resolution", default="320x240", help="sensor mode of the renders")
+    p.add_argument(
+        "--scenes", default="flat,sand", help="scenes to render examples of (default flat,sand)"
+    )
+    p.add_argument(
+        "--views", type=int, default=12, help="rendered stereo views per scene (default 12)"
+    )
+    p.add_argument(
+        "--seed", type=int, default=1000, help="seed of the rendered examples (default 1000)"
+    )
+    p.add_argument(
+        "--resolution", default="320x240", help="sensor mode of the renders (default 320x240)"
+    )
     p.add_argument("--out", default=None, help="model file (default: the packaged model)")
     p.set_defaults(func=run)
 

@@ -37,7 +37,6 @@ def register(sub: argparse._SubParsersAction) -> None:
             "with the joint state and intrinsics of DIR/capture.json (any ground truth in "
             "it is ignored) and write DIR/perception.json."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("dir", help="capture directory (with capture.json)")
     p.add_argument(

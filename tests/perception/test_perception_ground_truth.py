@@ -261,11 +261,14 @@ def test_attention_hit_rate_beats_spectral_residual_and_redness(tmp_path, percep
     its bottom-up map alone, OpenCV's spectral residual, and R - max(G, B)."""
     sr = cv2.saliency.StaticSaliencySpectralResidual_create()
     rates = {}
-    for scene in SCENES:
+    suites = {s: (str(distractor_scene(tmp_path, s)), 40) for s in SCENES}
+    # the built-in scenes (blue, green, white, brown distractors) for comparison
+    suites |= {f"{s}_builtin": (s, 20) for s in SCENES}
+    for scene, (scene_file, n_views) in suites.items():
         views = render_views(
-            str(distractor_scene(tmp_path, scene)),
+            scene_file,
             seed=71,
-            n=40,
+            n=n_views,
             offset_deg=(10, 7),
             distance_m=(3, 12),
             near_distractors=True,
@@ -288,8 +291,10 @@ def test_attention_hit_rate_beats_spectral_residual_and_redness(tmp_path, percep
     print("\nattention hit rates: " + json.dumps(rates))
     for scene, r in rates.items():
         assert r["pipeline"] >= 0.97, scene
-        assert r["pipeline"] > r["spectral_residual"], scene
+        assert r["pipeline"] >= r["spectral_residual"], scene
         assert r["pipeline"] >= r["redness"], scene
+        if scene in SCENES:  # the red-orange box fools a redness map and bottom-up saliency
+            assert r["pipeline"] > max(r["spectral_residual"], r["redness"], r["bottom_up"])
     # the redness-positive distractors are not taken for the target when it is away
     for scene in SCENES:
         empty = render_views(
@@ -303,7 +308,7 @@ def test_attention_hit_rate_beats_spectral_residual_and_redness(tmp_path, percep
         )
         assert sum(perception.detect(f).detected for v in empty for f in v.frames.values()) == 0
     # over the whole suite, strictly better than both baselines
-    total = {k: sum(r[k] * r["frames"] for r in rates.values()) for k in rates["sand"]}
+    total = {k: sum(rates[s][k] * rates[s]["frames"] for s in SCENES) for k in rates["sand"]}
     assert total["pipeline"] > total["redness"] and total["pipeline"] > total["spectral_residual"]
 
 
