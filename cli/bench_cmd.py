@@ -201,10 +201,29 @@ def bench_perception(args: argparse.Namespace, out_dir: Path) -> dict:
     return section(args, out_dir)
 
 
+def bench_blender_section(args: argparse.Namespace, out_dir: Path) -> dict:
+    """The Blender Cycles backend (synth.blender_bench): seconds per frame per preset and of
+    a bare bpy loop at the same settings, plus a long batch's slowdown and memory growth.
+    Needs bpy; takes minutes."""
+    from synth.blender_backend import import_bpy
+    from synth.blender_bench import bench_blender
+
+    import_bpy()
+    return bench_blender(
+        tuple(args.resolutions),
+        frames=args.blender_frames,
+        val_frames=1,
+        batch=args.blender_batch,
+        scene_name=args.scene,
+        seed=args.seed,
+    )["blender"]
+
+
 #: every section `chameleon bench` knows, by name
 SECTIONS: dict[str, Callable[[argparse.Namespace, Path], dict]] = {
     "render": bench_render,
     "perception": bench_perception,
+    "blender": bench_blender_section,
 }
 DEFAULT_SECTIONS = ("render",)
 
@@ -265,4 +284,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="scene and noise seed")
     p.add_argument("--sections", default=",".join(DEFAULT_SECTIONS), help="what to time")
     p.add_argument("--out", default="renders", help="output folder")
+    p.add_argument("--blender-frames", type=int, default=3, help="blender: frames per preset")
+    p.add_argument("--blender-batch", type=int, default=50, help="blender: long-batch frames")
     p.set_defaults(func=run)
