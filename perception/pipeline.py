@@ -11,6 +11,8 @@ Search frame (the paper's recognition stage):
    accepted region near any focus: no target;
 4. SLIC superpixels around that region refine its extent and centre (a region that
    keeps fewer than the model's minimum pixels is no target: the next focus is tried);
+   for a round target whose outline is cut (a ripple, a rock or the image border hides
+   part of it) the centre is that of the circle fitted to the visible arc;
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
    from the ground under the target (it rests on the plane of the wheels' contacts, one
    wheel radius below the robot frame; its apparent width gives its radius).
@@ -45,7 +47,8 @@ from perception.bearing import (
 )
 from perception.hc_saliency import hc_saliency
 from perception.itti_saliency import itti_saliency
-from perception.superpixels import refine_region
+from perception.round_target import cut_disc_centre
+from perception.superpixels import RefinedRegion, refine_region
 from perception.target_model import TargetModel
 from perception.tracker import ColourParticleFilter, TrackerConfig, TrackState
 
@@ -165,12 +168,11 @@ class Perception:
             ref = refine_region(rgb, llr > self.model.pixel_llr_min, best.bbox)
             if ref is None or ref.area_px < self.model.min_area_px:
                 continue  # target-coloured pixels that no superpixel of the target holds
-            bearing = pixel_bearing(ref.center_px, frame.T_robot_cam, frame.intrinsics)
+            center = self._centre(ref)
+            bearing = pixel_bearing(center, frame.T_robot_cam, frame.intrinsics)
             width = float(ref.bbox[2] - ref.bbox[0] + 1)
-            alpha = angular_radius(ref.center_px, width, frame.T_robot_cam, frame.intrinsics)
-            gp = ground_point(
-                ref.center_px, alpha, frame.T_robot_cam, frame.intrinsics, self.ground_z_m
-            )
+            alpha = angular_radius(center, width, frame.T_robot_cam, frame.intrinsics)
+            gp = ground_point(center, alpha, frame.T_robot_cam, frame.intrinsics, self.ground_z_m)
             rng = None
             if gp is not None:
                 rng = float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3]))
@@ -181,7 +183,7 @@ class Perception:
                 detected=True,
                 truncated=x0 <= 0 or y0 <= 0 or x1 >= w - 1 or y1 >= h - 1,
                 confidence=self.model.confidence(best),
-                center_px=ref.center_px,
+                center_px=center,
                 bbox_px=ref.bbox,
                 bearing=bearing,
                 range_mono_m=rng,
@@ -189,6 +191,15 @@ class Perception:
                 foci=tuple(foci),
             )
         return Detection(camera=frame.camera, detected=False, confidence=0.0, foci=tuple(foci))
+
+    def _centre(self, ref: RefinedRegion) -> tuple[float, float]:
+        """The region's centroid, or, for a round target whose outline is cut straight
+        along one side (a ripple, a rock or the image border hides part of it), the centre
+        of the disc its uncut extent implies."""
+        if not self.model.round_target:
+            return ref.center_px
+        c = cut_disc_centre(ref.bbox, ref.outline_px)
+        return ref.center_px if c is None else c
 
     # -- stereo -----------------------------------------------------------------------
     def stereo(

@@ -11,10 +11,12 @@ its centroid, in full-image pixel coordinates (OpenCV convention).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
+
+from perception.round_target import outline_points
 
 
 @dataclass(frozen=True)
@@ -25,6 +27,8 @@ class RefinedRegion:
     bbox: tuple[int, int, int, int]
     area_px: int
     n_superpixels: int
+    #: Nx2 (u, v) pixel centres on the region's outer boundary (full-image pixels)
+    outline_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)), compare=False)
 
 
 def roi_around(
@@ -76,6 +80,7 @@ def refine_region(
         bbox=(int(xs.min()) + x0, int(ys.min()) + y0, int(xs.max()) + x0, int(ys.max()) + y0),
         area_px=int(xs.size),
         n_superpixels=int(chosen.sum()),
+        outline_px=outline_points(region) + np.array([x0, y0], np.float64),
     )
 
 

@@ -9,6 +9,9 @@ a connected region of them is the target only if it is big enough (``min_area_px
 its mean ratio is high enough (``region_llr_min``), so with no target in view the model
 answers "no target" instead of naming the most salient rock.
 
+Learning also notes whether the examples' silhouettes are discs (a ball): then a
+partly hidden target's centre can be found from the visible arc of its outline.
+
 The model is saved to and loaded from a small JSON file (schema
 ``chameleon.target_model/1``). `DEFAULT_MODEL_PATH` is the model shipped with the
 package, learned from rendered frames of the flat and sand scenes.
@@ -64,6 +67,8 @@ class TargetModel:
     pixel_llr_min: float = 0.0
     n_target_px: int = 0
     n_background_px: int = 0
+    #: the examples' silhouettes were discs (a ball): a cut outline can be completed
+    round_target: bool = False
 
     def pixel_llr(self, rgb: np.ndarray) -> np.ndarray:
         """HxW float32 LLR of every pixel."""
@@ -122,6 +127,7 @@ class TargetModel:
             "pixel_llr_min": self.pixel_llr_min,
             "n_target_px": self.n_target_px,
             "n_background_px": self.n_background_px,
+            "round_target": self.round_target,
         }
 
     def save(self, path: str | Path) -> None:
@@ -152,6 +158,7 @@ class TargetModel:
             pixel_llr_min=float(d["pixel_llr_min"]),
             n_target_px=int(d["n_target_px"]),
             n_background_px=int(d["n_background_px"]),
+            round_target=bool(d.get("round_target", False)),
         )
 
 
@@ -180,6 +187,7 @@ def learn_target_model(
     """
     h_t = np.zeros(N_BINS)
     h_b = np.zeros(N_BINS)
+    shapes = []
     k = np.ones((2 * erode_px + 1, 2 * erode_px + 1), np.uint8)
     n = 0
     for rgb, mask in examples:
@@ -189,6 +197,7 @@ def learn_target_model(
         inner = cv2.erode(m, k) > 0 if erode_px else m > 0
         outer = cv2.dilate(m, k) > 0 if erode_px else m > 0
         bins = colour_bins(rgb)
+        shapes.append(_silhouette_shape(mask))
         h_t += np.bincount(bins[inner], minlength=N_BINS)
         h_b += np.bincount(bins[~outer], minlength=N_BINS)
         n += 1
@@ -202,6 +211,29 @@ def learn_target_model(
     # the ratio finite where only one class showed it
     p_t = (p_t + floor) / (1.0 + floor * N_BINS)
     p_b = (p_b + floor) / (1.0 + floor * N_BINS)
-    return TargetModel(
-        llr=np.log(p_t / p_b), n_target_px=int(h_t.sum()), n_background_px=int(h_b.sum())
+    shapes = np.array([sh for sh in shapes if sh is not None])
+    round_target = bool(
+        len(shapes) >= 3
+        and 0.8 <= np.median(shapes[:, 0]) <= 1.1  # pixelated discs: 0.85-1; squares 1.27
+        and 0.85 <= np.median(shapes[:, 1]) <= 1.15
     )
+    return TargetModel(
+        llr=np.log(p_t / p_b),
+        n_target_px=int(h_t.sum()),
+        n_background_px=int(h_b.sum()),
+        round_target=round_target,
+    )
+
+
+def _silhouette_shape(mask: np.ndarray) -> tuple[float, float] | None:
+    """(area / inscribed-ellipse area of the bbox, height / width) of a mask's target, or
+    None when it is small or cut by the image border."""
+    ys, xs = np.nonzero(mask)
+    if xs.size < 30:
+        return None
+    h, w = mask.shape
+    x0, x1, y0, y1 = xs.min(), xs.max(), ys.min(), ys.max()
+    if x0 == 0 or y0 == 0 or x1 == w - 1 or y1 == h - 1:
+        return None
+    bw, bh = x1 - x0 + 1, y1 - y0 + 1
+    return xs.size / (np.pi / 4 * bw * bh), bh / bw

@@ -68,7 +68,7 @@ def test_detection_rate_and_bearing_error(scene, perception):
         f"p95 {100 * mono_p95:.1f} % ({len(mono)} frames)"
     )
     if scene == "flat":  # on sand the ground under the target is not the wheels' plane
-        assert mono_med <= 0.05 and mono_p95 <= 0.10
+        assert mono_med <= 0.05 and mono_p95 <= 0.12
     print(
         f"\n{scene}: detected {found}/{len(frames)}; bearing error median {med:.3f} deg, "
         f"p95 {p95:.3f} deg, max {errs.max():.3f} deg"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from perception_synthetic import add_disc, scene
 
+from perception.round_target import cut_disc_centre, outline_points
 from perception.superpixels import refine_region
 from perception.target_model import DEFAULT_MODEL_PATH, TargetModel, learn_target_model
 
@@ -84,3 +85,50 @@ def test_slic_refinement_fills_the_highlight_and_finds_the_centre(model):
 def test_slic_refinement_without_target_pixels_is_none():
     img, _ = scene(5, center=None)
     assert refine_region(img, np.zeros(img.shape[:2], bool), (100, 100, 120, 120)) is None
+
+
+def _disc_mask(cx: float, cy: float, r: float, shape=(100, 120)) -> np.ndarray:
+    yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]]
+    return np.hypot(xx - cx, yy - cy) <= r
+
+
+@pytest.mark.parametrize("side", ["bottom", "top", "left", "right"])
+@pytest.mark.parametrize("r", [5.0, 9.0])
+def test_centre_of_a_disc_cut_on_one_side(side, r):
+    cx, cy = 60.3, 50.6
+    m = _disc_mask(cx, cy, r)
+    cut = 0.6 * r  # hide the outer 40 % of the diameter on that side
+    yy, xx = np.mgrid[0 : m.shape[0], 0 : m.shape[1]]
+    hide = {
+        "bottom": yy > cy + cut,
+        "top": yy < cy - cut,
+        "left": xx < cx - cut,
+        "right": xx > cx + cut,
+    }[side]
+    m &= ~hide
+    ys, xs = np.nonzero(m)
+    bbox = (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
+    c = cut_disc_centre(bbox, outline_points(m))
+    assert c is not None
+    err = math.hypot(c[0] - cx, c[1] - cy)
+    assert err < 0.6
+    assert err < 0.5 * math.hypot(xs.mean() - cx, ys.mean() - cy)  # the centroid is off
+
+
+def test_a_whole_disc_is_not_cut():
+    m = _disc_mask(60.3, 50.6, 7.0)
+    ys, xs = np.nonzero(m)
+    bbox = (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
+    assert cut_disc_centre(bbox, outline_points(m)) is None
+
+
+def test_learning_notes_round_silhouettes(model):
+    assert model.round_target  # the examples are discs
+    squares = []
+    for s in range(4):
+        img, _ = scene(s, center=None)
+        m = np.zeros(img.shape[:2], bool)
+        m[50 + 10 * s : 70 + 10 * s, 100:120] = True
+        img[m] = (200, 25, 20)
+        squares.append((img, m))
+    assert not learn_target_model(squares).round_target
