@@ -11,8 +11,8 @@ Search frame (the paper's recognition stage):
    accepted region near any focus: no target;
 4. SLIC superpixels around that region refine its extent and centre (a region that
    keeps fewer than the model's minimum pixels is no target: the next focus is tried);
-   for a round target whose outline is cut (a ripple, a rock or the image border hides
-   part of it) the centre is that of the circle fitted to the visible arc;
+   for a round target cut along one side (a ripple, a rock or the image border hides
+   part of it) the centre is that of the disc its uncut extent implies;
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
    from the ground under the target (it rests on the plane of the wheels' contacts, one
    wheel radius below the robot frame; its apparent width gives its radius).
@@ -171,6 +171,8 @@ class Perception:
             center = self._centre(ref)
             bearing = pixel_bearing(center, frame.T_robot_cam, frame.intrinsics)
             width = float(ref.bbox[2] - ref.bbox[0] + 1)
+            if self.model.round_target:  # a cut ball keeps its diameter along the cut
+                width = max(width, float(ref.bbox[3] - ref.bbox[1] + 1))
             alpha = angular_radius(center, width, frame.T_robot_cam, frame.intrinsics)
             gp = ground_point(center, alpha, frame.T_robot_cam, frame.intrinsics, self.ground_z_m)
             rng = None
