@@ -1,15 +1,13 @@
 """A small Blender (Cycles) subset of the ground-truth checks: the pipeline, tuned and
-learned on pyrender frames, must hold on the photoreal renderer too."""
+learned on pyrender frames, must hold on the photoreal renderer too. Never skipped:
+without bpy the backend fails with its install hint."""
 
 import math
 
 import pytest
+from perception_renders import big_enough, render_views
 
-pytest.importorskip("bpy", reason="the Blender backend needs bpy (pip install -e .[blender])")
-
-from perception_renders import big_enough, render_views  # noqa: E402
-
-from perception.pipeline import Perception  # noqa: E402
+from perception.pipeline import Perception
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
