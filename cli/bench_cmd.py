@@ -268,12 +268,15 @@ def run(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
-        help="measure rendering speed (ms per frame) and print JSON",
+        help="measure rendering and perception speed and print JSON",
         description=(
-            "Time the simulated rig on a scene: the fast pyrender backend against pyrender's "
-            "default lit shader on the same geometry, per resolution, sensor model and "
-            "closed-loop truth included. Prints JSON and writes DIR/bench.json and "
-            "DIR/fast_vs_lit.png. Figures are medians over frames; the machine's other "
+            "Time the project and print one JSON object (also written to DIR/bench.json). "
+            "Sections (--sections, comma-separated): render (default): the simulated rig on "
+            "a scene with the fast pyrender backend against pyrender's default lit shader on "
+            "the same geometry, per resolution, sensor model and closed-loop truth included, "
+            "plus DIR/fast_vs_lit.png; perception: each perception stage per frame on one "
+            "core; blender: the Cycles backend per preset against a bare bpy loop, and a "
+            "long batch (minutes). Figures are medians over frames; the machine's other "
             "load slows them."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
