@@ -346,7 +346,9 @@ def _coerce(proto: Any, value: Any, path: str) -> Any:
     if isinstance(proto, tuple):
         if not isinstance(value, list) or len(value) != len(proto):
             raise SpecError(f"{path} must be a list of {len(proto)} numbers, got {value!r}")
-        return tuple(_coerce(p, v, f"{path}[{i}]") for i, (p, v) in enumerate(zip(proto, value)))
+        return tuple(
+            _coerce(p, v, f"{path}[{i}]") for i, (p, v) in enumerate(zip(proto, value, strict=True))
+        )
     raise SpecError(f"{path} cannot be set from a spec file")
 
 

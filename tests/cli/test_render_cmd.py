@@ -155,8 +155,22 @@ def test_rewriting_a_capture_keeps_it_whole(tmp_path):
 
 @pytest.mark.parametrize("res, focal", [("320x240", 6.0), ("640x480", 36.0), ("1280x1024", 17.0)])
 def test_capture_fov_follows_sensor_and_focal(tmp_path, res, focal):
-    assert main(["render", "--scene", "flat", "--resolution", res, "--focal-mm", str(focal),
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "render",
+                "--scene",
+                "flat",
+                "--resolution",
+                res,
+                "--focal-mm",
+                str(focal),
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     doc = json.loads((tmp_path / "capture.json").read_text())
     spec = RigSpec()
     mode = spec.sensor.mode(res)

@@ -91,7 +91,9 @@ def test_pixel_bearing_round_trip_random_states():
         uv = rng.uniform([0, 0], [320, 240], size=(5, 2))
         az, el = pixel_to_bearing(uv, T, intr)
         # a point along each bearing from the optical centre projects back onto the pixel
-        pts = np.array([T[:3, 3] + 7.0 * direction_of_bearing(a, e) for a, e in zip(az, el)])
+        pts = np.array(
+            [T[:3, 3] + 7.0 * direction_of_bearing(a, e) for a, e in zip(az, el, strict=True)]
+        )
         p_cam = (pts - T[:3, 3]) @ T[:3, :3]
         np.testing.assert_allclose(intr.project(p_cam), uv, atol=1e-8)
 

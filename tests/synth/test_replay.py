@@ -29,7 +29,7 @@ def test_record_then_replay_gives_identical_frames(tmp_path):
     replay = ReplayRig(tmp_path / "rec")
     assert len(replay) == 4
     played = _consume(replay, 4)
-    for (fa, sa, ta, pa), (fb, sb, tb, pb) in zip(live, played):
+    for (fa, sa, ta, pa), (fb, sb, tb, pb) in zip(live, played, strict=True):
         assert ta == tb
         np.testing.assert_array_equal(pa, pb)
         np.testing.assert_allclose(

@@ -49,7 +49,7 @@ def test_same_seed_same_geometry_other_seed_other_rocks(sand_scene):
     again = compile_scene(load_scene("sand"), seed=0)
     other = compile_scene(load_scene("sand"), seed=1)
     assert len(again.parts) == len(sand_scene.parts)
-    for a, b in zip(again.parts, sand_scene.parts):
+    for a, b in zip(again.parts, sand_scene.parts, strict=True):
         np.testing.assert_array_equal(a.vertices, b.vertices)
         np.testing.assert_array_equal(a.albedo, b.albedo)
         np.testing.assert_array_equal(a.T_world_part, b.T_world_part)

@@ -175,7 +175,7 @@ def test_same_seed_same_frames_other_seed_other_noise():
         return out
 
     a, b, c = run(0), run(0), run(1)
-    for fa, fb, fc in zip(a, b, c):
+    for fa, fb, fc in zip(a, b, c, strict=True):
         for s in ("left", "right"):
             assert fa[s].image.tobytes() == fb[s].image.tobytes()
             np.testing.assert_array_equal(fa[s].truth.T_world_robot, fb[s].truth.T_world_robot)
