@@ -43,21 +43,17 @@ def _median_ms(fn, items, repeats: int = 1) -> tuple[float, float]:
 def _search_frames(resolution: str, n: int, seed: int):
     from hw.interface import TruthRequest
     from synth.sim_rig import SimRig
+    from synth.views import aim_eyes, ground_point_ahead
 
     rng = np.random.default_rng([seed, 5])
     rig = SimRig(scene="sand", resolution=resolution, seed=seed)
-    hf, r = rig.scene.terrain, rig.scene.target.size_m / 2
     frames = []
     try:
         for _ in range(n):
-            d, az = rng.uniform(3, 9), rng.uniform(-0.3, 0.3)
-            x, y = d * math.cos(az), d * math.sin(az)
-            z = float(hf.height_at(x, y)) + r
-            rig.set_target((x, y, z))
-            pan = math.atan2(-y, x) + math.radians(rng.uniform(-10, 10))
-            tilt = math.atan2(z - 0.5, d) + math.radians(rng.uniform(-6, 6))
-            rig.command({"left_pan_rad": pan, "left_tilt_rad": tilt})
-            rig.wait_settled(timeout_s=30.0)
+            target = ground_point_ahead(rig.scene, rng, (3.0, 9.0), (-0.3, 0.3))
+            rig.set_target(target)
+            offset = np.radians(rng.uniform([-10.0, -6.0], [10.0, 6.0]))
+            aim_eyes(rig, target, sides=("left",), offset_rad=tuple(offset))
             frames.append(rig.capture(cameras=("left",), truth=TruthRequest(target=False))["left"])
     finally:
         rig.close()
@@ -66,21 +62,14 @@ def _search_frames(resolution: str, n: int, seed: int):
 
 def _track_frames(resolution: str, n: int, seed: int):
     from hw.interface import TruthRequest
+    from synth.scene import target_rest_position
     from synth.sim_rig import SimRig
+    from synth.views import aim_eyes
 
     rig = SimRig(scene="sand", resolution=resolution, seed=seed)
-    hf, r = rig.scene.terrain, rig.scene.target.size_m / 2
-    x, y = 6.0, 0.3
-    z = float(hf.height_at(x, y)) + r
-    rig.set_target((x, y, z))
-    rig.command(
-        {
-            "left_pan_rad": math.atan2(-y, x),
-            "left_tilt_rad": math.atan2(z - 0.5, x),
-            "left_focal_mm": 12.0,
-        }
-    )
-    rig.wait_settled(timeout_s=30.0)
+    target = target_rest_position(rig.scene, 6.0, 0.3)
+    rig.set_target(target)
+    aim_eyes(rig, target, sides=("left",), focal_mm=12.0)
     rig.drive(0.2, 0.05)
     try:
         return [

@@ -9,7 +9,6 @@ writes the colour model (schema chameleon.target_model/1) that `chameleon percei
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -49,29 +48,17 @@ def rendered_examples(
     """(image, mask) pairs of both cameras for `n_views` random views with the target."""
     from hw.interface import TruthRequest
     from synth.sim_rig import SimRig
+    from synth.views import aim_eyes, ground_point_ahead
 
     rng = np.random.default_rng([seed, 3])
     rig = SimRig(scene=scene, resolution=resolution, seed=seed, backend="pyrender")
-    hf = rig.scene.terrain
-    r_t = rig.scene.target.size_m / 2
     out = []
     try:
         for _ in range(n_views):
-            d, az = rng.uniform(2.0, 12.0), rng.uniform(-0.5, 0.5)
-            x, y = d * math.cos(az), d * math.sin(az)
-            z = float(hf.height_at(x, y)) + r_t
-            rig.set_target((x, y, z))
-            pan = math.atan2(-y, x) + math.radians(rng.uniform(-12, 12))
-            tilt = math.atan2(z - 0.5, d) + math.radians(rng.uniform(-8, 8))
-            rig.command(
-                {
-                    "left_pan_rad": pan,
-                    "right_pan_rad": pan,
-                    "left_tilt_rad": tilt,
-                    "right_tilt_rad": tilt,
-                }
-            )
-            rig.wait_settled(timeout_s=30.0)
+            target = ground_point_ahead(rig.scene, rng, (2.0, 12.0))
+            rig.set_target(target)
+            offset = np.radians(rng.uniform([-12.0, -8.0], [12.0, 8.0]))
+            aim_eyes(rig, target, offset_rad=tuple(offset))
             for f in rig.capture(truth=TruthRequest(mask=True)).values():
                 out.append((f.image, f.truth.mask))
     finally:

@@ -68,6 +68,39 @@ class RigKinematics:
     def T_world_cam(self, T_world_robot: np.ndarray, joints: JointState, side: str) -> np.ndarray:
         return T_world_robot @ self.T_robot_cam(joints, side)
 
+    def look_at(
+        self, point_robot: np.ndarray, side: str, neck_pan_rad: float = 0.0
+    ) -> tuple[float, float]:
+        """(pan, tilt) rad (pan right +, tilt up +) that put a robot-frame point (m) on the
+        optical axis of `side`, with the neck at `neck_pan_rad`. Limits are not applied.
+
+        When the optical centre sits on the optical axis through the tilt axis (an offset
+        straight ahead, as in the default spec) this is closed form; otherwise a few Newton
+        steps on the point's normalised image coordinates refine it.
+        """
+        p = np.asarray(point_robot, float)
+        T_robot_mount = self.T_robot_neck(neck_pan_rad) @ self.T_neck_head(side)
+        q = apply_T(invert_T(T_robot_mount), p) - [0.0, 0.0, self.spec.geometry.tilt_axis_height_m]
+        pan = math.atan2(-q[1], q[0])
+        tilt = math.atan2(q[2], math.hypot(q[0], q[1]))
+
+        def residual(pan_tilt: np.ndarray) -> np.ndarray:
+            T = T_robot_mount @ self.T_head_cam(pan_tilt[0], pan_tilt[1])
+            c = apply_T(invert_T(T), p)
+            return c[:2] / c[2]
+
+        x = np.array([pan, tilt])
+        for _ in range(8):
+            r = residual(x)
+            if np.max(np.abs(r)) < 1e-13:
+                break
+            h = 1e-7
+            J = np.column_stack(
+                [(residual(x + [h, 0.0]) - r) / h, (residual(x + [0.0, h]) - r) / h]
+            )
+            x = x - np.linalg.solve(J, r)
+        return float(x[0]), float(x[1])
+
 
 def project_world(
     points_world: np.ndarray, T_world_cam: np.ndarray, intr: Intrinsics

@@ -105,3 +105,27 @@ def test_bearing_of_direction_inverse():
         az, el = bearing_of_direction(direction_of_bearing(a, e)[None])
         assert az[0] == pytest.approx(a, abs=1e-12)
         assert el[0] == pytest.approx(e, abs=1e-12)
+
+
+@pytest.mark.parametrize("offset", [(0.04, 0.0, 0.0), (0.03, 0.02, -0.015)])
+def test_look_at_puts_the_point_on_the_optical_axis(offset):
+    import dataclasses
+
+    spec = RigSpec()
+    spec = dataclasses.replace(
+        spec, geometry=dataclasses.replace(spec.geometry, optical_offset_m=offset)
+    )
+    kin = RigKinematics(spec)
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        side = str(rng.choice(["left", "right"]))
+        neck = math.radians(rng.uniform(-60, 60))
+        p = np.array([rng.uniform(1.5, 20), rng.uniform(-8, 8), rng.uniform(-1, 2)])
+        pan, tilt = kin.look_at(p, side, neck)
+        j = JointState(neck_pan_rad=neck).with_(
+            **{f"{side}_pan_rad": pan, f"{side}_tilt_rad": tilt}
+        )
+        intr = intrinsics_for(spec, 36.0, "1280x1024")
+        T = kin.T_robot_cam(j, side)
+        uv = intr.project(((p - T[:3, 3]) @ T[:3, :3])[None])[0]
+        np.testing.assert_allclose(uv, [intr.cx, intr.cy], atol=1e-6)

@@ -12,21 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from hw.interface import Frame, TruthRequest
+from synth.scene import target_rest_position
 from synth.sim_rig import SimRig
+from synth.views import aim_eyes, ground_point_ahead
 
 
 @dataclass
 class View:
     scene: str
     frames: dict[str, Frame]
-
-
-def aim_joints(target_robot: np.ndarray, neck_z: float = 0.5) -> tuple[float, float]:
-    """(pan, tilt) rad that point a camera near the neck at a robot-frame point."""
-    x, y, z = target_robot
-    pan = math.atan2(-y, x)
-    tilt = math.atan2(z - neck_z, math.hypot(x, y))
-    return pan, tilt
 
 
 def render_views(
@@ -50,44 +44,20 @@ def render_views(
     objects and the cameras look between the two, so both are in view."""
     rng = np.random.default_rng([seed, 7])
     rig = SimRig(scene=scene, resolution=resolution, seed=seed, backend=backend)
-    hf = rig.scene.terrain
-    r_t = rig.scene.target.size_m / 2
     objects = [p.T_world_part[:3, 3] for p in rig.scene.parts if p.material == "distractor"]
     views = []
     try:
         for _ in range(n):
-            d = rng.uniform(*distance_m)
-            az = rng.uniform(-0.5, 0.5)
-            x, y = d * math.cos(az), d * math.sin(az)
-            look = np.array([x, y])
+            target = look = ground_point_ahead(rig.scene, rng, distance_m)
             if near_distractors and objects:
                 o = objects[int(rng.integers(len(objects)))]
-                a = rng.uniform(0, 2 * math.pi)
-                x, y = (
-                    o[0] + rng.uniform(0.8, 2.5) * math.cos(a),
-                    o[1] + rng.uniform(0.8, 2.5) * math.sin(a),
-                )
-                look = 0.5 * (np.array([x, y]) + o[:2])
-            if with_target:
-                rig.set_target((x, y, float(hf.height_at(x, y)) + r_t))
-            else:
-                rig.set_target((-12.0, 0.0, float(hf.height_at(-12.0, 0.0)) + r_t))
-            lx, ly = look
-            pan, tilt = aim_joints(np.array([lx, ly, float(hf.height_at(lx, ly)) + r_t]))
-            pan += math.radians(rng.uniform(-offset_deg[0], offset_deg[0]))
-            tilt += math.radians(rng.uniform(-offset_deg[1], offset_deg[1]))
-            tilt = min(max(tilt, -0.9), 0.3)
-            rig.command(
-                {
-                    "left_pan_rad": pan,
-                    "right_pan_rad": pan,
-                    "left_tilt_rad": tilt,
-                    "right_tilt_rad": tilt,
-                    "left_focal_mm": focal_mm,
-                    "right_focal_mm": focal_mm,
-                }
-            )
-            rig.wait_settled(timeout_s=30.0)
+                a, r = rng.uniform(0, 2 * math.pi), rng.uniform(0.8, 2.5)
+                x, y = o[0] + r * math.cos(a), o[1] + r * math.sin(a)
+                target = target_rest_position(rig.scene, x, y)
+                look = target_rest_position(rig.scene, (x + o[0]) / 2, (y + o[1]) / 2)
+            rig.set_target(target if with_target else target_rest_position(rig.scene, -12.0, 0.0))
+            offset = np.radians(rng.uniform(-np.asarray(offset_deg), offset_deg))
+            aim_eyes(rig, look, offset_rad=tuple(offset), focal_mm=focal_mm)
             frames = rig.capture(truth=TruthRequest(target=True, mask=mask))
             views.append(View(scene=scene, frames=frames))
     finally:
