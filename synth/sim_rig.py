@@ -82,6 +82,7 @@ class SimRig(Rig):
         self._next_tick = 0
         self._target_fn: Callable[[float], tuple[float, float, float]] | None = None
         self._target_pos = np.asarray(self.scene.target.position_world_m, float)
+        self._illumination = 1.0
 
     # --- the Rig interface ---------------------------------------------------------------
 
@@ -131,7 +132,12 @@ class SimRig(Rig):
             out = backend.render(
                 RenderView(T_world_cam, intr, T_world_target, truth.depth, truth.mask)
             )
-            image = self.sensor.apply(out.radiance, self._rng)
+            radiance = (
+                out.radiance
+                if self._illumination == 1.0
+                else (out.radiance * np.float32(self._illumination))
+            )
+            image = self.sensor.apply(radiance, self._rng)
             ft = None
             if truth.target or truth.mask or truth.depth:
                 ft = FrameTruth(
@@ -176,6 +182,13 @@ class SimRig(Rig):
             raise ValueError(f"target position must be 3 finite numbers, got {position_world_m}")
         self._target_fn = None
         self._target_pos = p
+
+    def set_illumination(self, scale: float) -> None:
+        """Scale all of the scene's light (sun and sky) by `scale` from the next capture on:
+        a cloud over the sun, a dimmer indoors. The exposure stays fixed, as on the robot."""
+        if not (math.isfinite(scale) and scale >= 0):
+            raise ValueError(f"illumination scale must be a finite number >= 0, got {scale}")
+        self._illumination = float(scale)
 
     def set_target_trajectory(self, fn: Callable[[float], tuple[float, float, float]]) -> None:
         """Move the target along `fn(t_s) -> (x, y, z)` world metres (rig time)."""

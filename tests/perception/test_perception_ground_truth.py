@@ -24,7 +24,6 @@ from perception.pipeline import Perception
 from perception.scan_decision import decide_scan
 from perception.target_model import TargetModel
 from synth.scene import SCENES_DIR
-from synth.sensor import SensorModel
 from synth.sim_rig import SimRig
 
 pytestmark = pytest.mark.slow  # renders frames; still run by default
@@ -190,9 +189,7 @@ def test_tracking_300_frames_with_motion_vibration_lighting_and_occlusion(tmp_pa
     try:
         for k in range(300):
             gain = 1.0 - 0.45 * np.clip((k - 100) / 60, 0, 1) + 0.25 * np.clip((k - 220) / 40, 0, 1)
-            rig.sensor = SensorModel(
-                rig.spec.sensor, rig.mode.binning, rig.seed, exposure=0.85 * gain
-            )
+            rig.set_illumination(gain)
             pan, tilt = aim(rig.now_s() - t0 + 1 / 30)
             rig.command({"left_pan_rad": pan, "left_tilt_rad": tilt})
             f = rig.capture(cameras=("left",), truth=TruthRequest(mask=True))["left"]

@@ -192,3 +192,17 @@ def test_target_below_the_ground_is_hidden_by_terrain():
     assert 0 <= f.truth.target.center_px[0] < 320 and 0 <= f.truth.target.center_px[1] < 240
     assert not f.truth.mask.any()
     assert not cheap.truth.target.visible and cheap.truth.target.bbox_px is None
+
+
+def test_illumination_scales_the_light_not_the_geometry():
+    rig = SimRig("flat", "320x240", seed=0, sensor_noise=False)
+    a = rig.capture(("left",))["left"]
+    rig.set_illumination(0.5)
+    b = rig.capture(("left",))["left"]
+    assert b.truth.target.center_px == a.truth.target.center_px
+    from synth.sensor import srgb_decode
+
+    la, lb = srgb_decode(a.image / 255.0).mean(), srgb_decode(b.image / 255.0).mean()
+    assert lb / la == pytest.approx(0.5, rel=0.03)
+    with pytest.raises(ValueError, match="illumination"):
+        rig.set_illumination(-1.0)
