@@ -14,10 +14,12 @@ are compared take turns frame by frame.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -228,6 +230,21 @@ SECTIONS: dict[str, Callable[[argparse.Namespace, Path], dict]] = {
 DEFAULT_SECTIONS = ("render",)
 
 
+@contextlib.contextmanager
+def _native_stdout_to_stderr():
+    """Send what native libraries print to stdout (Blender's Cycles logs, say) to stderr
+    while the sections run, so that stdout carries only the JSON."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _machine() -> dict:
     info: dict = {"cpus": os.cpu_count()}
     try:
@@ -256,7 +273,8 @@ def run(args: argparse.Namespace) -> int:
     except SpecError as exc:
         raise CliError(f"--resolutions: {exc}") from None
     out_dir = Path(args.out)
-    result = {name: SECTIONS[name](args, out_dir) for name in sections}
+    with _native_stdout_to_stderr():
+        result = {name: SECTIONS[name](args, out_dir) for name in sections}
     result["machine"] = _machine()
     text = json.dumps(result, indent=2)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -1,18 +1,8 @@
 """`chameleon analyze fov|search`, in-process, into tmp_path."""
 
-import importlib.util
 import json
 
-import pytest
-
 import cli.main as cli_main
-
-
-@pytest.fixture(autouse=True)
-def _commands_present(monkeypatch):
-    assert "analyze" in cli_main.COMMANDS
-    present = tuple(c for c in cli_main.COMMANDS if importlib.util.find_spec(f"cli.{c}_cmd"))
-    monkeypatch.setattr(cli_main, "COMMANDS", present)
 
 
 def _png(path):

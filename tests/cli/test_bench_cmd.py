@@ -1,20 +1,11 @@
 """`chameleon bench`, in-process through cli.main.main (one timed capture per case)."""
 
-import importlib.util
 import json
 
 import cv2
 import pytest
 
 import cli.main as cli_main
-
-
-@pytest.fixture(autouse=True)
-def _commands_present(monkeypatch):
-    """Build the parser from the subcommand modules present in this checkout."""
-    assert "bench" in cli_main.COMMANDS
-    present = tuple(c for c in cli_main.COMMANDS if importlib.util.find_spec(f"cli.{c}_cmd"))
-    monkeypatch.setattr(cli_main, "COMMANDS", present)
 
 
 def test_render_section_json_shape_and_side_by_side(tmp_path, capsys):
@@ -48,3 +39,27 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, message):
     _, err = capsys.readouterr()
     assert rc == 2 and message in err
     assert not out.exists()
+
+
+def test_blender_section_keeps_stdout_pure_json(tmp_path, capfd):
+    """Cycles logs to the process's stdout; the bench must still print only JSON there."""
+    out = tmp_path / "bench"
+    argv = [
+        "bench",
+        "--sections",
+        "blender",
+        "--resolutions",
+        "320x240",
+        "--blender-frames",
+        "1",
+        "--blender-batch",
+        "0",
+        "--out",
+        str(out),
+    ]
+    assert cli_main.main(argv) == 0
+    printed, _ = capfd.readouterr()
+    row = json.loads(printed)["blender"]["320x240"]
+    for key in ("draft_s_per_frame", "validation_s_per_frame", "bare_s_per_frame"):
+        assert row[key] > 0
+    assert json.loads((out / "bench.json").read_text())["blender"]["320x240"] == row

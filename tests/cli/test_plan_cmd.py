@@ -1,20 +1,10 @@
 """`chameleon plan`, in-process through cli.main.main."""
 
-import importlib.util
 import json
 
 import pytest
 
 import cli.main as cli_main
-
-
-@pytest.fixture(autouse=True)
-def _commands_present(monkeypatch):
-    """Build the parser from the subcommand modules that exist in this checkout (another
-    helper's command may not have landed yet); plan itself must be listed."""
-    assert "plan" in cli_main.COMMANDS
-    present = tuple(c for c in cli_main.COMMANDS if importlib.util.find_spec(f"cli.{c}_cmd"))
-    monkeypatch.setattr(cli_main, "COMMANDS", present)
 
 
 def _run(capsys, *argv):
