@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from cli.main import CliError
@@ -38,7 +39,11 @@ def register(sub: argparse._SubParsersAction) -> None:
             "it is ignored) and write DIR/perception.json."
         ),
     )
-    p.add_argument("dir", help="capture directory (with capture.json)")
+    p.add_argument(
+        "dir",
+        help="capture directory (with capture.json), or a recording or dataset "
+        "(with recording.json: every capture in it)",
+    )
     p.add_argument(
         "--model", default=None, help="target model JSON (default: the packaged red target)"
     )
@@ -77,6 +82,9 @@ def perceive_capture(cap_dir: str | Path, model_path: str | Path | None = None) 
 
 
 def run(args: argparse.Namespace) -> int:
+    rec = Path(args.dir) / "recording.json"
+    if rec.is_file():
+        return _run_recording(args, Path(args.dir), json.loads(rec.read_text()))
     doc = perceive_capture(args.dir, args.model)
     out = Path(args.out) if args.out else Path(args.dir) / "perception.json"
     out.write_text(json.dumps(doc, indent=1) + "\n")
@@ -93,4 +101,23 @@ def run(args: argparse.Namespace) -> int:
     if "stereo" in doc:
         print(f"stereo: range {doc['stereo']['range_m']:.3f} m")
     print(f"wrote {out}")
+    return 0
+
+
+def _run_recording(args: argparse.Namespace, rec_dir: Path, index: dict) -> int:
+    """Every capture of a recording or dataset: perception.json in each capture directory."""
+    if args.out:
+        raise CliError("--out applies to one capture; a recording gets one file per capture")
+    names = index.get("captures", [])
+    detected = 0
+    for i, name in enumerate(names):
+        doc = perceive_capture(rec_dir / name, args.model)
+        (rec_dir / name / "perception.json").write_text(json.dumps(doc, indent=1) + "\n")
+        detected += sum(bool(c["detected"]) for c in doc["cameras"].values())
+        if (i + 1) % max(1, len(names) // 10) == 0:
+            print(f"  {i + 1}/{len(names)} captures", file=sys.stderr)
+    print(
+        f"wrote perception.json in {len(names)} captures of {rec_dir} "
+        f"(target detected in {detected} images)"
+    )
     return 0

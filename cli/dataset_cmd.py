@@ -1,0 +1,127 @@
+"""`chameleon dataset`: a synthetic validation set of random views with exact ground truth.
+
+Each view puts the scene's target on the terrain at a random place ahead of the robot,
+aims both eyes near it (random pan/tilt offsets, so it lands anywhere in the image, or
+just outside it) and renders one stereo capture with masks and depth. The set is a
+recording (``recording.json`` plus one capture directory per view, see synth.replay), so
+`synth.replay.ReplayRig` plays it back and `chameleon perceive DIR` runs on it. The same
+arguments and seed give the same set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cli.main import CliError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "dataset",
+        help="render a validation set of random views with ground truth",
+        description=(
+            "Render VIEWS random stereo views of a scene with exact ground truth (masks, "
+            "16-bit depth, capture.json per view) into OUT, as a recording that "
+            "ReplayRig plays back. The target rests on the terrain at a random distance "
+            "and direction ahead; both eyes aim near it with random offsets and the given "
+            "zoom. OUT must be empty or new."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
+    p.add_argument("--backend", default="pyrender", choices=["pyrender", "blender"])
+    p.add_argument(
+        "--preset",
+        default="validation",
+        choices=["draft", "validation"],
+        help="Blender quality preset (blender backend only)",
+    )
+    p.add_argument("--resolution", default="640x480", help="sensor readout mode")
+    p.add_argument("--views", type=int, default=20, help="number of stereo views")
+    p.add_argument("--focal-mm", type=float, default=6.0, help="zoom of both eyes")
+    p.add_argument("--distance-m", default="2.5,14", help="MIN,MAX target distance")
+    p.add_argument("--offset-deg", default="14,9", help="max random PAN,TILT aim offset")
+    p.add_argument("--seed", type=int, default=0, help="scene layout, placement and noise seed")
+    p.add_argument("--rig", default=None, help="TOML file overriding the rig spec")
+    p.add_argument("--out", default="renders/dataset", help="output directory")
+    p.set_defaults(func=run)
+
+
+def _two(text: str, flag: str, lo: float, ordered: bool) -> tuple[float, float]:
+    try:
+        a, b = (float(v) for v in text.split(","))
+    except ValueError:
+        raise CliError(f"{flag} takes two comma-separated numbers, got {text!r}") from None
+    ok = math.isfinite(a) and math.isfinite(b) and a >= lo and b >= lo
+    if not ok or (ordered and a > b):
+        order = " and the first <= the second" if ordered else ""
+        raise CliError(f"{flag} needs numbers >= {lo:g}{order}, got {text!r}")
+    return a, b
+
+
+def run(args: argparse.Namespace) -> int:
+    from hw.interface import JointLimitError, TruthRequest, check_joint_limits
+    from hw.spec import RigSpec, SpecError
+    from synth.replay import Recorder
+    from synth.scene import SceneError, compile_scene, load_scene
+    from synth.sim_rig import SimRig
+    from synth.views import aim_eyes, ground_point_ahead
+
+    if args.views < 1:
+        raise CliError(f"--views must be at least 1, got {args.views}")
+    distance = _two(args.distance_m, "--distance-m", 0.5, ordered=True)
+    offset = _two(args.offset_deg, "--offset-deg", 0.0, ordered=False)
+    try:
+        spec = RigSpec.load(args.rig)
+        spec.sensor.mode(args.resolution)
+        check_joint_limits(spec, {"left_focal_mm": args.focal_mm})
+        compiled = compile_scene(load_scene(args.scene), args.seed)
+    except (SpecError, SceneError, JointLimitError) as exc:
+        raise CliError(str(exc)) from None
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()):
+        raise CliError(f"{out} is not empty; give a new or empty --out directory")
+
+    options = {"preset": args.preset} if args.backend == "blender" else {}
+    rig = SimRig(
+        resolution=args.resolution,
+        seed=args.seed,
+        backend=args.backend,
+        spec=spec,
+        compiled=compiled,
+        backend_options=options,
+    )
+    header = {
+        "scene": compiled.name,
+        "backend": args.backend,
+        "seed": args.seed,
+        "target_info": {"shape": compiled.target.shape, "size_m": compiled.target.size_m},
+    }
+    rec = Recorder(rig, out, header)
+    rng = np.random.default_rng([args.seed, 13])
+    truth = TruthRequest(target=True, mask=True, depth=True)
+    t0 = time.perf_counter()
+    seen = 0
+    try:
+        for i in range(args.views):
+            target = ground_point_ahead(compiled, rng, distance)
+            rig.set_target(target)
+            off = np.radians(rng.uniform([-offset[0], -offset[1]], [offset[0], offset[1]]))
+            aim_eyes(rig, target, offset_rad=tuple(off), focal_mm=args.focal_mm)
+            frames = rec.capture(truth=truth)
+            seen += sum(f.truth.target.visible for f in frames.values())
+            if (i + 1) % max(1, args.views // 10) == 0 or i + 1 == args.views:
+                rate = (time.perf_counter() - t0) / (i + 1)
+                print(f"  {i + 1}/{args.views} views ({rate:.2f} s/view)", file=sys.stderr)
+    finally:
+        rec.close()
+    print(
+        f"wrote {args.views} views to {out} (target visible in {seen} of {2 * args.views} images)"
+    )
+    return 0
