@@ -67,9 +67,11 @@ class JointSet:
     ) -> None:
         check_joint_limits(self.spec, targets)
         speeds = speeds or {}
-        for name in speeds:
+        for name, v in speeds.items():
             if name not in targets:
                 raise ValueError(f"speed given for {name!r}, which has no target")
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"speed for {name} must be > 0, got {v}")
         for name, goal in targets.items():
             self.axes[name].command(now_s, float(goal), speeds.get(name))
 

@@ -206,3 +206,18 @@ def test_illumination_scales_the_light_not_the_geometry():
     assert lb / la == pytest.approx(0.5, rel=0.03)
     with pytest.raises(ValueError, match="illumination"):
         rig.set_illumination(-1.0)
+
+
+def test_speed_caps_and_bad_speeds_move_nothing():
+    rig = SimRig("flat", "320x240", seed=0)
+    with pytest.raises(ValueError, match="speed for right_pan_rad"):
+        rig.command({"left_pan_rad": 0.5, "right_pan_rad": 0.5}, {"right_pan_rad": -1.0})
+    rig.wait(1.0)
+    assert rig.state().positions == JointState()
+    # a speed cap slows the move: 20 deg at 10 deg/s takes about 2 s
+    rig.command({"left_pan_rad": math.radians(20)}, {"left_pan_rad": math.radians(10)})
+    rig.wait(1.5)
+    assert not rig.state().settled["left_pan_rad"]
+    assert abs(rig.state().velocities["left_pan_rad"]) <= math.radians(10) + 1e-12
+    rig.wait(1.0)
+    assert rig.state().settled["left_pan_rad"]
