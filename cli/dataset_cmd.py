@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
+from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,21 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
-    p.add_argument("--backend", default="pyrender", choices=["pyrender", "blender"])
-    p.add_argument(
-        "--preset",
-        default="validation",
-        choices=["draft", "validation"],
-        help="Blender quality preset (blender backend only)",
-    )
-    p.add_argument("--resolution", default="640x480", help="sensor readout mode")
+    add_sim_options(p, resolution="640x480", preset="validation")
     p.add_argument("--views", type=int, default=20, help="number of stereo views")
     p.add_argument("--focal-mm", type=float, default=6.0, help="zoom of both eyes")
     p.add_argument("--distance-m", default="2.5,14", help="MIN,MAX target distance")
     p.add_argument("--offset-deg", default="14,9", help="max random PAN,TILT aim offset")
-    p.add_argument("--seed", type=int, default=0, help="scene layout, placement and noise seed")
-    p.add_argument("--rig", default=None, help="TOML file overriding the rig spec")
     p.add_argument("--out", default="renders/dataset", help="output directory")
     p.set_defaults(func=run)
 
@@ -67,9 +58,7 @@ def _two(text: str, flag: str, lo: float, ordered: bool) -> tuple[float, float]:
 
 def run(args: argparse.Namespace) -> int:
     from hw.interface import JointLimitError, TruthRequest, check_joint_limits
-    from hw.spec import RigSpec, SpecError
     from synth.replay import Recorder
-    from synth.scene import SceneError, compile_scene, load_scene
     from synth.sim_rig import SimRig
     from synth.views import aim_eyes, ground_point_ahead
 
@@ -77,25 +66,22 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--views must be at least 1, got {args.views}")
     distance = _two(args.distance_m, "--distance-m", 0.5, ordered=True)
     offset = _two(args.offset_deg, "--offset-deg", 0.0, ordered=False)
+    spec, compiled = load_sim_inputs(args)
     try:
-        spec = RigSpec.load(args.rig)
-        spec.sensor.mode(args.resolution)
         check_joint_limits(spec, {"left_focal_mm": args.focal_mm})
-        compiled = compile_scene(load_scene(args.scene), args.seed)
-    except (SpecError, SceneError, JointLimitError) as exc:
+    except JointLimitError as exc:
         raise CliError(str(exc)) from None
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
         raise CliError(f"{out} is not empty; give a new or empty --out directory")
 
-    options = {"preset": args.preset} if args.backend == "blender" else {}
     rig = SimRig(
         resolution=args.resolution,
         seed=args.seed,
         backend=args.backend,
         spec=spec,
         compiled=compiled,
-        backend_options=options,
+        backend_options=backend_options(args),
     )
     header = {
         "scene": compiled.name,

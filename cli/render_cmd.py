@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 from cli.main import CliError
+from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
 
 
 def _floats(text: str, n: tuple[int, ...], flag: str) -> list[float]:
@@ -40,15 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
-    p.add_argument("--backend", default="pyrender", choices=["pyrender", "blender"])
-    p.add_argument(
-        "--preset",
-        default="draft",
-        choices=["draft", "validation"],
-        help="Blender quality: draft (fast preview) or validation (denoised, depth of field)",
-    )
-    p.add_argument("--resolution", default="640x480", help="sensor readout mode")
+    add_sim_options(p, resolution="640x480", preset="draft")
     p.add_argument("--focal-mm", default="6", help="focal length, one value or LEFT,RIGHT")
     p.add_argument("--neck-deg", default="0", help="neck pan (right +)")
     p.add_argument("--pan-deg", default="0,0", help="camera pans LEFT,RIGHT (right +)")
@@ -61,8 +54,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--robot-pose", default="0,0,0", help="robot X,Y (m) and yaw (deg, left +) in the world"
     )
-    p.add_argument("--seed", type=int, default=0, help="scene layout and sensor noise seed")
-    p.add_argument("--rig", default=None, help="TOML file overriding the rig spec")
     p.add_argument("--no-noise", action="store_true", help="turn shot and read noise off")
     p.add_argument("--out", default="renders/capture", help="output directory")
     p.set_defaults(func=run)
@@ -70,15 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from hw.interface import JointLimitError, JointState, TruthRequest, check_joint_limits
-    from hw.spec import RigSpec, SpecError
     from synth.capture_io import write_capture
-    from synth.scene import SceneError, compile_scene, load_scene
 
-    try:
-        spec = RigSpec.load(args.rig)
-        spec.sensor.mode(args.resolution)
-    except SpecError as exc:
-        raise CliError(str(exc)) from None
+    spec, compiled = load_sim_inputs(args)
     fl, fr = _pair(args.focal_mm, "--focal-mm")
     neck = _floats(args.neck_deg, (1,), "--neck-deg")[0]
     pl, pr = _pair(args.pan_deg, "--pan-deg")
@@ -90,10 +75,6 @@ def run(args: argparse.Namespace) -> int:
         check_joint_limits(spec, joints.as_dict())
     except JointLimitError as exc:
         raise CliError(f"{exc} (see --rig to change the rig's limits)") from None
-    try:
-        compiled = compile_scene(load_scene(args.scene), args.seed)
-    except SceneError as exc:
-        raise CliError(str(exc)) from None
     if args.target_xyz is not None:
         compiled = compiled.with_target_at(tuple(_floats(args.target_xyz, (3,), "--target-xyz")))
 
@@ -108,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         joints=joints,
         sensor_noise=not args.no_noise,
         compiled=compiled,
-        backend_options={"preset": args.preset} if args.backend == "blender" else None,
+        backend_options=backend_options(args),
     )
     try:
         frames = rig.capture(truth=TruthRequest(target=True, mask=True, depth=True))
