@@ -12,7 +12,12 @@ def add_sim_options(
     p: argparse.ArgumentParser, resolution: str = "640x480", preset: str = "draft"
 ) -> None:
     p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
-    p.add_argument("--backend", default="pyrender", choices=["pyrender", "blender"])
+    p.add_argument(
+        "--backend",
+        default="pyrender",
+        choices=["pyrender", "blender"],
+        help="renderer: pyrender (fast) or blender (Cycles on the CPU, photoreal)",
+    )
     p.add_argument(
         "--preset",
         default=preset,
