@@ -1,0 +1,317 @@
+"""`chameleon mission`: the whole search-align-zoom-track mission against the simulator,
+with its ground-truth evaluation.
+
+The mission (control.mission) sees frames stripped of truth through `TruthTap`, which
+keeps each frame's truth aside by (camera, stamp) for the evaluation here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cli.main import CliError
+from hw.interface import Frame, FrameTruth, Rig, RigState, TruthRequest
+from hw.spec import SIDES
+
+#: the paper's timeline (Sec. 6): scans at 11 and 15 s, alignment ~23 s, long focus ~40 s
+PAPER_TIMELINE_S = {"search_end": 15.0, "align_end": 23.0, "zoom_end": 40.0}
+
+
+class TruthTap(Rig):
+    """A thin Rig wrapper: passes everything through; `capture` keeps each frame's truth
+    in `truths[(camera, stamp_s)]` and, with `strip`, hands the caller frames without it."""
+
+    def __init__(self, rig: Rig, strip: bool = True):
+        self.rig = rig
+        self.spec = rig.spec
+        self.resolution = rig.resolution
+        self.strip = strip
+        self.truths: dict[tuple[str, float], FrameTruth] = {}
+        #: image size (width, height) px of each tapped frame
+        self.sizes: dict[tuple[str, float], tuple[int, int]] = {}
+
+    def now_s(self) -> float:
+        return self.rig.now_s()
+
+    def command(self, targets, speeds=None) -> None:
+        self.rig.command(targets, speeds)
+
+    def state(self) -> RigState:
+        return self.rig.state()
+
+    def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
+        self.rig.drive(forward_m_s, yaw_rate_rad_s)
+
+    def pose(self) -> np.ndarray:
+        return self.rig.pose()
+
+    def wait(self, duration_s: float) -> None:
+        self.rig.wait(duration_s)
+
+    def capture(self, cameras=SIDES, truth: TruthRequest | None = None) -> dict[str, Frame]:
+        frames = self.rig.capture(cameras, truth)
+        for c, f in frames.items():
+            if f.truth is not None:
+                key = (c, round(f.stamp_s, 9))
+                self.truths[key] = f.truth
+                self.sizes[key] = (f.intrinsics.width, f.intrinsics.height)
+        if self.strip:
+            return {c: f.without_truth() for c, f in frames.items()}
+        return frames
+
+    def truth(self, camera: str, stamp_s: float) -> FrameTruth | None:
+        return self.truths.get((camera, round(stamp_s, 9)))
+
+    def close(self) -> None:
+        self.rig.close()
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def evaluate(log, tap: TruthTap) -> dict:
+    """The mission log against the simulator's truth (degrees and pixels at the edge)."""
+    out: dict = {}
+    det = log.detection
+    if det is not None:
+        t = tap.truth(det.camera, det.stamp_s)
+        if t is not None:
+            out["detection"] = {
+                "bearing_error_deg": {
+                    "azimuth": math.degrees(_wrap(det.azimuth_rad - t.target.azimuth_rad)),
+                    "elevation": math.degrees(det.elevation_rad - t.target.elevation_rad),
+                },
+                "pixel_error_px": float(
+                    np.hypot(*(np.subtract(det.center_px, t.target.center_px)))
+                ),
+                "range_error_m": det.range_m - t.target.range_m,
+                "true_range_m": t.target.range_m,
+            }
+    al = log.alignment
+    if al is not None and al.check_stamp_s is not None:
+        t = tap.truth("left", al.check_stamp_s)
+        if t is not None:
+            p = np.linalg.inv(t.T_world_robot) @ np.r_[t.target_position_world_m, 1.0]
+            az_true = math.atan2(-p[1], p[0])
+            eyes = {}
+            for s in SIDES:
+                ts = tap.truth(s, al.check_stamp_s)
+                if ts is not None and ts.target.visible:
+                    eyes[s] = ts.target.center_px
+            out["alignment"] = {
+                "body_error_deg": math.degrees(az_true),
+                "eyes_center_px": {s: list(v) for s, v in eyes.items()},
+            }
+    errs: list[float] = []
+    cents: list[float] = []
+    per_frame = []
+    for tr in log.track:
+        row = {"stamp_s": round(tr.stamp_s, 6)}
+        for s, uv in tr.center_px.items():
+            t = tap.truth(s, tr.stamp_s)
+            if t is None or not t.target.visible:
+                continue
+            e = float(np.hypot(*(np.subtract(uv, t.target.center_px))))
+            row[f"{s}_error_px"] = round(e, 4)
+            w, h = tap.sizes[(s, round(tr.stamp_s, 9))]
+            c = float(
+                np.hypot(t.target.center_px[0] - (w - 1) / 2, t.target.center_px[1] - (h - 1) / 2)
+            )
+            row[f"{s}_centring_error_px"] = round(c, 4)
+            errs.append(e)
+            cents.append(c)
+        per_frame.append(row)
+    if errs:
+        out["tracking"] = {
+            "frames": len(log.track),
+            "mean_error_px": float(np.mean(errs)),
+            "max_error_px": float(np.max(errs)),
+            "mean_centring_error_px": float(np.mean(cents)),
+            "max_centring_error_px": float(np.max(cents)),
+            "per_frame": per_frame,
+        }
+    return out
+
+
+def _xyz(text: str, flag: str) -> tuple[float, float, float]:
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise CliError(f"{flag} takes X,Y,Z metres, got {text!r}") from None
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise CliError(f"{flag} takes three finite numbers X,Y,Z (metres), got {text!r}")
+    return (v[0], v[1], v[2])
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "mission",
+        help="run the search-align-zoom-track mission against the simulator",
+        description=(
+            "Run the whole mission (search with negatively correlated eyes at short focus, "
+            "turn the body to the target, look with both eyes, zoom in, track with the "
+            "colour particle filter) on the simulated rig, print the phase timeline and a "
+            "summary, and write DIR/mission.json: the mission log (rig time) plus its "
+            "ground-truth evaluation. The target moves sideways at --target-speed-m-s "
+            "along the terrain."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
+    p.add_argument("--seed", type=int, default=0, help="scene layout and sensor noise seed")
+    p.add_argument("--resolution", default="320x240", help="sensor readout mode")
+    p.add_argument(
+        "--target-xyz",
+        default=None,
+        help="target start X,Y,Z world metres (default: the scene's target; Z is replaced "
+        "by the height at which it rests on the terrain)",
+    )
+    p.add_argument(
+        "--target-speed-m-s",
+        type=float,
+        default=0.15,
+        help="target speed (m/s) along --target-heading-deg",
+    )
+    p.add_argument(
+        "--target-heading-deg",
+        type=float,
+        default=90.0,
+        help="direction of the target's motion in the world (deg, counter-clockwise from +x)",
+    )
+    p.add_argument("--frames", type=int, default=90, help="frames to track")
+    p.add_argument("--roi-deg", type=float, default=160.0, help="search ROI width (deg)")
+    p.add_argument("--no-follow", action="store_true", help="keep the body still while tracking")
+    p.add_argument("--record", action="store_true", help="also record every capture in DIR/frames")
+    p.add_argument("--out", default="renders/mission", help="output directory")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from control.mission import Mission, MissionConfig
+    from hw.spec import SpecError
+    from synth.scene import SceneError, target_rest_position
+    from synth.sim_rig import SimRig
+
+    if args.frames < 1:
+        raise CliError(f"--frames must be >= 1, got {args.frames}")
+    if not (math.isfinite(args.target_speed_m_s) and 0 <= args.target_speed_m_s <= 2.0):
+        raise CliError(f"--target-speed-m-s must be in 0..2 m/s, got {args.target_speed_m_s}")
+    if not 10.0 <= args.roi_deg <= 300.0:
+        raise CliError(f"--roi-deg must be in 10..300 deg, got {args.roi_deg}")
+    out = Path(args.out)
+    if args.record and (out / "frames").exists() and any((out / "frames").iterdir()):
+        raise CliError(f"{out / 'frames'} is not empty; choose another --out")
+    xyz = None if args.target_xyz is None else _xyz(args.target_xyz, "--target-xyz")
+    t_wall = time.perf_counter()
+    try:
+        sim = SimRig(scene=args.scene, resolution=args.resolution, seed=args.seed)
+    except (SceneError, SpecError, FileNotFoundError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    start = np.asarray(sim.scene.target.position_world_m if xyz is None else xyz, float)
+    h = math.radians(args.target_heading_deg)
+    vel = args.target_speed_m_s * np.array([math.cos(h), math.sin(h)])
+
+    def trajectory(t_s: float) -> tuple[float, float, float]:
+        x, y = start[:2] + vel * t_s
+        return target_rest_position(sim.scene, float(x), float(y))
+
+    sim.set_target_trajectory(trajectory)
+    rig: Rig = sim
+    if args.record:
+        from synth.replay import Recorder
+
+        rig = Recorder(sim, out / "frames", header={"scene": args.scene, "seed": args.seed})
+    tap = TruthTap(rig, strip=True)
+    cfg = MissionConfig(
+        roi_rad=(math.radians(args.roi_deg), MissionConfig().roi_rad[1]),
+        track_frames=args.frames,
+        follow=not args.no_follow,
+    )
+    try:
+        log = Mission(tap, cfg).run()
+    finally:
+        sim.close()
+    wall = time.perf_counter() - t_wall
+    ev = evaluate(log, tap)
+    rig_s = sim.now_s()
+    doc = {
+        "schema": "chameleon.mission/1",
+        "scene": args.scene,
+        "seed": args.seed,
+        "resolution": args.resolution,
+        "target": {
+            "start_world_m": [float(v) for v in trajectory(0.0)],
+            "speed_m_s": args.target_speed_m_s,
+            "heading_deg": args.target_heading_deg,
+        },
+        "mission": log.to_json(),
+        "evaluation": ev,
+        "benchmark": {"rig_s": rig_s, "wall_s": wall, "rig_per_wall": rig_s / wall},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / "mission.json.tmp"
+    tmp.write_text(json.dumps(doc, indent=1))
+    tmp.replace(out / "mission.json")
+    _print_summary(log, ev, rig_s, wall, out)
+    return 0 if log.success else 1
+
+
+def _print_summary(log, ev: dict, rig_s: float, wall_s: float, out: Path) -> None:
+    print("phase    start_s   end_s  note")
+    for ph in log.phases:
+        print(f"{ph.phase:<7} {ph.start_s:8.2f} {ph.end_s:7.2f}  {ph.note}")
+    print(f"result: {'success' if log.success else 'FAILURE'} ({log.reason})")
+    det = log.detection
+    if det is not None:
+        print(
+            f"detection: {det.camera} eye at ({det.center_px[0]:.1f}, {det.center_px[1]:.1f}) px, "
+            f"azimuth {math.degrees(det.azimuth_rad):+.2f} deg, "
+            f"elevation {math.degrees(det.elevation_rad):+.2f} deg, range {det.range_m:.2f} m "
+            f"({det.range_source})"
+        )
+    if "detection" in ev:
+        e = ev["detection"]["bearing_error_deg"]
+        print(
+            f"  bearing error vs truth: azimuth {e['azimuth']:+.3f}, "
+            f"elevation {e['elevation']:+.3f} deg"
+        )
+    al = log.alignment
+    if al is not None:
+        print(
+            f"alignment: body turned {math.degrees(al.gamma_rad):+.2f} deg in {al.turn_s:.2f} s; "
+            + (
+                "no stereo check"
+                if al.stereo_range_m is None
+                else f"stereo range {al.stereo_range_m:.3f} m"
+            )
+        )
+    if "alignment" in ev:
+        print(f"  body heading error vs truth: {ev['alignment']['body_error_deg']:+.3f} deg")
+    if log.zoom:
+        print(f"zoom: {' -> '.join(f'{z.focal_mm:.1f}' for z in log.zoom)} mm")
+    if "tracking" in ev:
+        t = ev["tracking"]
+        print(
+            f"tracking: {t['frames']} frames, pixel error mean {t['mean_error_px']:.2f} px, "
+            f"max {t['max_error_px']:.2f} px; target off the image centre mean "
+            f"{t['mean_centring_error_px']:.2f} px, max {t['max_centring_error_px']:.2f} px"
+        )
+    print(
+        json.dumps(
+            {
+                "benchmark": {
+                    "rig_s": round(rig_s, 3),
+                    "wall_s": round(wall_s, 3),
+                    "rig_per_wall": round(rig_s / wall_s, 3),
+                }
+            }
+        )
+    )
+    print(f"wrote {out / 'mission.json'}")

@@ -1,0 +1,124 @@
+"""`chameleon mission`, in-process through cli.main.main, against ground truth."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import cli.main as cli_main
+
+
+def _run(capsys, *argv):
+    rc = cli_main.main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_default_mission_on_the_sand_scene(capsys, tmp_path):
+    rc, out, _ = _run(capsys, "mission", "--frames", "40", "--out", str(tmp_path))
+    assert rc == 0, out
+    for phase in ("SEARCH", "ALIGN", "ZOOM", "TRACK"):
+        assert phase in out
+    assert "result: success" in out and '"rig_per_wall"' in out
+    d = json.loads((tmp_path / "mission.json").read_text())
+    assert d["schema"] == "chameleon.mission/1" and d["scene"] == "sand"
+    m, ev = d["mission"], d["evaluation"]
+    assert m["success"] and [p["phase"] for p in m["phases"]] == [
+        "SEARCH",
+        "ALIGN",
+        "ZOOM",
+        "TRACK",
+    ]
+    assert len(m["track"]) == 40
+    e = ev["detection"]["bearing_error_deg"]
+    assert abs(e["azimuth"]) < 0.3 and abs(e["elevation"]) < 0.3
+    assert abs(ev["alignment"]["body_error_deg"]) < 1.0
+    assert ev["tracking"]["mean_error_px"] < 3.0 and ev["tracking"]["max_error_px"] < 5.0
+    assert len(ev["tracking"]["per_frame"]) == 40
+    b = d["benchmark"]
+    assert b["rig_s"] > 0 and b["wall_s"] > 0
+    assert d["target"]["speed_m_s"] == 0.15
+
+
+def test_flat_target_on_the_right_with_recording(capsys, tmp_path):
+    rc, out, _ = _run(
+        capsys,
+        "mission",
+        "--scene",
+        "flat",
+        "--target-xyz",
+        "3,-3.5,0",
+        "--frames",
+        "15",
+        "--no-follow",
+        "--record",
+        "--out",
+        str(tmp_path),
+    )
+    assert rc == 0, out
+    d = json.loads((tmp_path / "mission.json").read_text())
+    assert d["mission"]["detection"]["camera"] == "right"
+    assert d["mission"]["alignment"]["gamma_deg"] > 35.0
+    assert all(t["drive"]["forward_m_s"] == 0.0 for t in d["mission"]["track"])
+    rec = json.loads((tmp_path / "frames" / "recording.json").read_text())
+    assert rec  # the Recorder's index
+    assert len(list((tmp_path / "frames").glob("0*"))) >= 15
+
+
+def test_no_target_exits_1_with_failure(capsys, tmp_path):
+    rc, out, _ = _run(
+        capsys,
+        "mission",
+        "--scene",
+        "flat",
+        "--target-xyz",
+        "-4,0.5,0",
+        "--roi-deg",
+        "60",
+        "--target-speed-m-s",
+        "0",
+        "--frames",
+        "5",
+        "--out",
+        str(tmp_path),
+    )
+    # a 60 deg ROI ahead and then behind: the target at the robot's back is found after the
+    # turn; a target far off to the side is not
+    assert rc == 0, out
+    rc, out, _ = _run(
+        capsys,
+        "mission",
+        "--scene",
+        "flat",
+        "--target-xyz",
+        "0.5,6,0",
+        "--roi-deg",
+        "60",
+        "--target-speed-m-s",
+        "0",
+        "--frames",
+        "5",
+        "--out",
+        str(tmp_path / "side"),
+    )
+    assert rc == 1
+    assert "FAILURE" in out
+    d = json.loads((tmp_path / "side" / "mission.json").read_text())
+    assert d["mission"]["success"] is False and d["mission"]["detection"] is None
+
+
+@pytest.mark.parametrize(
+    ("argv", "msg"),
+    [
+        (["--frames", "0"], "--frames must be >= 1"),
+        (["--target-xyz", "1,2"], "--target-xyz takes three"),
+        (["--target-speed-m-s", "9"], "--target-speed-m-s must be in"),
+        (["--scene", "moon"], "moon"),
+        (["--roi-deg", "5"], "--roi-deg must be in"),
+    ],
+)
+def test_bad_input_exits_2(capsys, tmp_path, argv, msg):
+    rc, _, err = _run(capsys, "mission", *argv, "--out", str(tmp_path / "x"))
+    assert rc == 2 and msg in err
+    assert not (tmp_path / "x").exists()
