@@ -150,6 +150,22 @@ def _xyz(text: str, flag: str) -> tuple[float, float, float]:
     return (v[0], v[1], v[2])
 
 
+def _roi(text: str) -> tuple[float, float]:
+    """'WIDTH' or 'WIDTHxHEIGHT' degrees (height default 24)."""
+    parts = text.lower().split("x")
+    try:
+        vals = [float(v) for v in parts]
+    except ValueError:
+        raise CliError(f"--roi-deg takes WIDTH or WIDTHxHEIGHT degrees, got {text!r}") from None
+    w, h = (vals[0], 24.0) if len(vals) == 1 else (vals + [math.nan])[:2]
+    if len(vals) > 2 or not (10.0 <= w <= 300.0 and 1.0 <= h <= 100.0):
+        raise CliError(
+            f"--roi-deg must be WIDTHxHEIGHT with the width in 10..300 and the height in "
+            f"1..100 deg, got {text!r}"
+        )
+    return w, h
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "mission",
@@ -186,7 +202,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="direction of the target's motion in the world (deg, counter-clockwise from +x)",
     )
     p.add_argument("--frames", type=int, default=90, help="frames to track")
-    p.add_argument("--roi-deg", type=float, default=160.0, help="search ROI width (deg)")
+    p.add_argument(
+        "--roi-deg",
+        default="160x24",
+        help="search ROI WIDTHxHEIGHT (deg) ahead of the body, centred 8 deg below level",
+    )
     p.add_argument("--no-follow", action="store_true", help="keep the body still while tracking")
     p.add_argument("--record", action="store_true", help="also record every capture in DIR/frames")
     p.add_argument("--out", default="renders/mission", help="output directory")
@@ -195,6 +215,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from control.mission import Mission, MissionConfig
+    from control.search_planner import PlanError
     from hw.spec import SpecError
     from synth.scene import SceneError, target_rest_position
     from synth.sim_rig import SimRig
@@ -203,8 +224,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"--frames must be >= 1, got {args.frames}")
     if not (math.isfinite(args.target_speed_m_s) and 0 <= args.target_speed_m_s <= 2.0):
         raise CliError(f"--target-speed-m-s must be in 0..2 m/s, got {args.target_speed_m_s}")
-    if not 10.0 <= args.roi_deg <= 300.0:
-        raise CliError(f"--roi-deg must be in 10..300 deg, got {args.roi_deg}")
+    roi = _roi(args.roi_deg)
     out = Path(args.out)
     if args.record and (out / "frames").exists() and any((out / "frames").iterdir()):
         raise CliError(f"{out / 'frames'} is not empty; choose another --out")
@@ -230,12 +250,16 @@ def run(args: argparse.Namespace) -> int:
         rig = Recorder(sim, out / "frames", header={"scene": args.scene, "seed": args.seed})
     tap = TruthTap(rig, strip=True)
     cfg = MissionConfig(
-        roi_rad=(math.radians(args.roi_deg), MissionConfig().roi_rad[1]),
+        roi_rad=(math.radians(roi[0]), math.radians(roi[1])),
         track_frames=args.frames,
         follow=not args.no_follow,
     )
     try:
-        log = Mission(tap, cfg).run()
+        try:
+            mission = Mission(tap, cfg)
+        except PlanError as exc:
+            raise CliError(f"--roi-deg {args.roi_deg}: {exc}") from None
+        log = mission.run()
     finally:
         sim.close()
     wall = time.perf_counter() - t_wall
@@ -254,6 +278,7 @@ def run(args: argparse.Namespace) -> int:
         "mission": log.to_json(),
         "evaluation": ev,
         "benchmark": {"rig_s": rig_s, "wall_s": wall, "rig_per_wall": rig_s / wall},
+        "paper_timeline_s": PAPER_TIMELINE_S,
     }
     out.mkdir(parents=True, exist_ok=True)
     tmp = out / "mission.json.tmp"
@@ -267,6 +292,10 @@ def _print_summary(log, ev: dict, rig_s: float, wall_s: float, out: Path) -> Non
     print("phase    start_s   end_s  note")
     for ph in log.phases:
         print(f"{ph.phase:<7} {ph.start_s:8.2f} {ph.end_s:7.2f}  {ph.note}")
+    print(
+        f"paper (Sec. 6): search ends ~{PAPER_TIMELINE_S['search_end']:g} s, alignment "
+        f"~{PAPER_TIMELINE_S['align_end']:g} s, long focus ~{PAPER_TIMELINE_S['zoom_end']:g} s"
+    )
     print(f"result: {'success' if log.success else 'FAILURE'} ({log.reason})")
     det = log.detection
     if det is not None:

@@ -53,7 +53,7 @@ from control.search_planner import plan_search
 from hw.interface import Frame, Rig
 from hw.kinematics import RigKinematics, direction_of_bearing
 from hw.spec import SIDES
-from perception.pipeline import Detection, Perception
+from perception.pipeline import Detection, Perception, StereoResult
 from perception.scan_decision import decide_scan
 
 
@@ -67,9 +67,10 @@ class MissionConfig:
     - max_searches: scans in all before giving up, the body turning by search_turn_rad
       between them; turn_rate_rad_s of the body's on-the-spot turns; a second turn
       corrects the first by the stereo position when they differ by more than
-      align_tolerance_rad; default_range_m when no range can be measured.
+      align_tolerance_rad (at most align_attempts looks); default_range_m when no range
+      can be measured.
     - zoom_fill: the target's width as a fraction of the image width at long focus;
-      zoom_step_ratio: the largest focal ratio per zoom step.
+      zoom_step_ratio: the largest focal ratio per zoom step, at most zoom_max_steps.
     - track_frames to track; max_reacquisitions: how often TRACK may fall back to SEARCH;
       follow: drive the body after the target (follow_yaw_gain 1/s on its azimuth,
       follow_range_gain 1/s on its ground-range error, capped at follow_max_yaw_rad_s and
@@ -86,8 +87,10 @@ class MissionConfig:
     turn_rate_rad_s: float = math.radians(60.0)
     default_range_m: float = 5.0
     align_tolerance_rad: float = math.radians(0.5)
+    align_attempts: int = 3
     zoom_fill: float = 0.25
     zoom_step_ratio: float = 1.6
+    zoom_max_steps: int = 8
     track_frames: int = 90
     max_reacquisitions: int = 1
     follow: bool = True
@@ -191,6 +194,11 @@ class Mission:
         note = ""
         if name == "SEARCH":
             note = "found" if out else "not found"
+        elif name == "ALIGN":
+            note = f"body turned {math.degrees(self.log.alignment.gamma_rad):+.1f} deg"
+        elif name == "ZOOM":
+            note = f"focal {self.rig.state().positions.left_focal_mm:.1f} mm"
+            note += "" if out else ", target lost"
         elif name == "TRACK":
             note = f"{out} frames"
         self.log.phases.append(PhaseSpan(name, t0, self.rig.now_s(), note))
@@ -265,33 +273,30 @@ class Mission:
 
     # -- ALIGN ------------------------------------------------------------------------
     def _align(self) -> None:
+        """Turn the body to the target, neck home, both eyes on it; re-look (stereo, or the
+        one eye that sees it) and turn the rest of the way until the stereo position says
+        the body points at it, at most `align_attempts` looks."""
+        cfg = self.cfg
         tgt = self._target
-        p_robot = world_to_robot(self.rig.pose(), tgt.position_world)
-        gamma = azimuth_from_body(p_robot)
-        # neck home and eyes level while the body turns
-        command_checked(self.rig, {"neck_pan_rad": 0.0})
-        yaw_rate, dt = turn_body(self.rig, gamma, self.cfg.turn_rate_rad_s)
-        joints = eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
-        command_checked(self.rig, joints)
-        self._settle()
-        frames = self.rig.capture()
-        dets = {s: self.perception.detect(frames[s]) for s in SIDES}
-        st = self.perception.stereo(frames["left"], dets["left"], frames["right"], dets["right"])
-        stamp = frames["left"].stamp_s
-        if st is not None:
-            self._update_position(frames["left"].T_world_robot, np.asarray(st.position_robot_m))
-            # the stereo position corrects the monocular range: turn the rest of the way
+        command_checked(self.rig, {"neck_pan_rad": 0.0})  # neck home while the body turns
+        gamma = dt = yaw_rate = 0.0
+        st = None
+        stamp = None
+        joints: dict[str, float] = {}
+        for attempt in range(cfg.align_attempts):
             rest = azimuth_from_body(world_to_robot(self.rig.pose(), tgt.position_world))
-            if abs(rest) > self.cfg.align_tolerance_rad:
-                _, dt2 = turn_body(self.rig, rest, self.cfg.turn_rate_rad_s)
-                gamma, dt = gamma + rest, dt + dt2
+            if attempt == 0 or abs(rest) > cfg.align_tolerance_rad:
+                rate, d = turn_body(self.rig, rest, cfg.turn_rate_rad_s)
+                yaw_rate = rate if attempt == 0 else yaw_rate
+                gamma, dt = gamma + rest, dt + d
             joints = eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
             command_checked(self.rig, joints)
             self._settle()
-            frames = self.rig.capture()
-            dets = {s: self.perception.detect(frames[s]) for s in SIDES}
+            frames, _, st = self._look()
             stamp = frames["left"].stamp_s
-        self._last_det, self._last_frames = dets, frames
+            rest = azimuth_from_body(world_to_robot(self.rig.pose(), tgt.position_world))
+            if st is not None and abs(rest) <= cfg.align_tolerance_rad:
+                break
         self.log.alignments.append(
             AlignmentRecord(
                 gamma_rad=gamma,
@@ -306,6 +311,26 @@ class Mission:
             )
         )
 
+    def _look(self) -> tuple[dict[str, Frame], dict[str, Detection], StereoResult | None]:
+        """Capture both eyes and detect; the position belief follows the stereo point, or
+        the ray of the one eye that sees the target at the current range estimate."""
+        frames = self.rig.capture()
+        dets = {s: self.perception.detect(frames[s]) for s in SIDES}
+        st = self.perception.stereo(frames["left"], dets["left"], frames["right"], dets["right"])
+        if st is not None:
+            self._update_position(frames["left"].T_world_robot, np.asarray(st.position_robot_m))
+        else:
+            seen = [s for s in SIDES if dets[s].detected]
+            if seen:
+                s = max(seen, key=lambda c: (not dets[c].truncated, dets[c].confidence))
+                b, f = dets[s].bearing, frames[s]
+                p = f.T_robot_cam[:3, 3] + self._target.range_m * direction_of_bearing(
+                    b.azimuth_rad, b.elevation_rad
+                )
+                self._update_position(f.T_world_robot, p)
+        self._last_det, self._last_frames = dets, frames
+        return frames, dets, st
+
     def _update_position(self, T_world_robot: np.ndarray, p_robot: np.ndarray) -> None:
         """Replace the position belief by a measurement (robot frame at exposure)."""
         tgt = self._target
@@ -316,35 +341,34 @@ class Mission:
     # -- ZOOM -------------------------------------------------------------------------
     def _zoom(self) -> bool:
         """Step both lenses towards the working focal length, re-centring after each step.
-        False when neither eye sees the target at the end."""
+        A step after which neither eye sees the target goes back to the previous focal
+        length and the zoom ends there. False when neither eye sees the target at the end."""
         lens = self.spec.lens
         tgt = self._target
-        while True:
+        width_img = self._last_frames["left"].intrinsics.width
+        ceiling = lens.focal_max_mm
+        prev = self.rig.state().positions.left_focal_mm
+        for _ in range(self.cfg.zoom_max_steps):
             focal = self.rig.state().positions.left_focal_mm
             widths = {s: _width_px(d) for s, d in self._last_det.items() if d.detected}
-            width_img = self._last_frames["left"].intrinsics.width
             if widths:
                 want = focal * self.cfg.zoom_fill * width_img / max(widths.values())
+                want = min(max(want, lens.focal_min_mm), ceiling)
+                if abs(want - focal) < 0.05 * focal:
+                    break
+                ratio = self.cfg.zoom_step_ratio
+                nxt = min(max(want, focal / ratio), focal * ratio)
+                prev = focal
+            elif focal > prev:
+                nxt = ceiling = prev  # lost on the way in: back out one step, stop there
             else:
-                want = focal  # nothing to size it by: hold
-            want = min(max(want, lens.focal_min_mm), lens.focal_max_mm)
-            if abs(want - focal) < 0.05 * focal or not widths:
                 break
-            ratio = self.cfg.zoom_step_ratio
-            nxt = min(max(want, focal / ratio), focal * ratio)
             targets = eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
             for s in SIDES:
                 targets[f"{s}_focal_mm"] = clamp_joint(self.spec, f"{s}_focal_mm", nxt)
             command_checked(self.rig, targets)
             self._settle()
-            frames = self.rig.capture()
-            dets = {s: self.perception.detect(frames[s]) for s in SIDES}
-            st = self.perception.stereo(
-                frames["left"], dets["left"], frames["right"], dets["right"]
-            )
-            if st is not None:
-                self._update_position(frames["left"].T_world_robot, np.asarray(st.position_robot_m))
-            self._last_det, self._last_frames = dets, frames
+            frames, dets, _ = self._look()
             self.log.zoom.append(
                 ZoomStep(
                     focal_mm=nxt,
@@ -358,9 +382,7 @@ class Mission:
             self.rig, eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
         )
         self._settle()
-        frames = self.rig.capture()
-        dets = {s: self.perception.detect(frames[s]) for s in SIDES}
-        self._last_det, self._last_frames = dets, frames
+        _, dets, _ = self._look()
         return any(d.detected for d in dets.values())
 
     # -- TRACK ------------------------------------------------------------------------
@@ -369,12 +391,12 @@ class Mission:
         target was lost in both eyes (then the lenses go back to short focus)."""
         cfg = self.cfg
         tgt = self._target
-        active = []
+        live: set[str] = set()
         for s in SIDES:
             d = self._last_det[s]
             if d.detected:
                 self.perception.start_tracking(self._last_frames[s], d.center_px, d.bbox_px)
-                active.append(s)
+                live.add(s)
         p0 = world_to_robot(self.rig.pose(), tgt.position_world)
         range_keep = math.hypot(p0[0], p0[1])
         tgt.velocity_world = np.zeros(3)
@@ -383,22 +405,38 @@ class Mission:
         period = 1.0 / self.spec.sensor.mode(self.rig.resolution).fps
         done = 0
         for _ in range(n_frames):
-            frames = self.rig.capture(tuple(active))
-            res = {s: self.perception.track(frames[s]) for s in active}
-            ok = [s for s in active if not res[s].lost]
+            frames = self.rig.capture()
+            centres: dict[str, tuple[float, float]] = {}
+            bearings = {}
+            rho: dict[str, float] = {}
+            for s in SIDES:
+                if s in live:
+                    r = self.perception.track(frames[s])
+                    rho[s] = r.state.rho
+                    if not r.lost:
+                        centres[s], bearings[s] = r.center_px, r.bearing
+                        continue
+                    live.discard(s)
+                # an eye without a live tracker looks for the target and restarts on it
+                d = self.perception.detect(frames[s])
+                if d.detected:
+                    self.perception.start_tracking(frames[s], d.center_px, d.bbox_px)
+                    live.add(s)
+                    centres[s], bearings[s] = d.center_px, d.bearing
+            ok = [s for s in SIDES if s in centres]
             if not ok:
                 self._lose()
                 return done
             f0 = frames[ok[0]]
             if len(ok) == 2:
                 st = self.perception.stereo_from_px(
-                    frames["left"], res["left"].center_px, frames["right"], res["right"].center_px
+                    frames["left"], centres["left"], frames["right"], centres["right"]
                 )
                 p_meas = None if st is None else np.asarray(st.position_robot_m)
             else:
                 p_meas = None
             if p_meas is None:  # one eye: along its ray at the last range
-                b = res[ok[0]].bearing
+                b = bearings[ok[0]]
                 p_meas = f0.T_robot_cam[:3, 3] + tgt.range_m * direction_of_bearing(
                     b.azimuth_rad, b.elevation_rad
                 )
@@ -427,9 +465,9 @@ class Mission:
             self.log.track.append(
                 TrackRecord(
                     stamp_s=f0.stamp_s,
-                    center_px={s: res[s].center_px for s in active},
-                    rho={s: res[s].state.rho for s in active},
-                    lost={s: res[s].lost for s in active},
+                    center_px=centres,
+                    rho=rho,
+                    lost={s: s not in centres for s in SIDES},
                     position_world_m=tuple(float(v) for v in tgt.position_world),
                     range_m=tgt.range_m,
                     drive=drive,

@@ -115,7 +115,8 @@ def test_no_target_exits_1_with_failure(capsys, tmp_path):
         (["--target-xyz", "1,2"], "--target-xyz takes three"),
         (["--target-speed-m-s", "9"], "--target-speed-m-s must be in"),
         (["--scene", "moon"], "moon"),
-        (["--roi-deg", "5"], "--roi-deg must be in"),
+        (["--roi-deg", "5"], "--roi-deg must be WIDTHxHEIGHT"),
+        (["--roi-deg", "160xfoo"], "--roi-deg takes WIDTH"),
     ],
 )
 def test_bad_input_exits_2(capsys, tmp_path, argv, msg):
