@@ -3,6 +3,7 @@ the simulator's ground truth. The mission sees frames stripped of truth (TruthTa
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -206,3 +207,37 @@ def test_turn_and_predicted_pose_match_the_body():
 def test_bad_config_is_named(kw, msg):
     with pytest.raises(ValueError, match=msg):
         MissionConfig(**kw)
+
+
+class _BlindEye(TruthTap):
+    """The left camera sees only grey between two rig times (a contaminated lens)."""
+
+    def __init__(self, rig, t0_s, t1_s):
+        super().__init__(rig)
+        self.window = (t0_s, t1_s)
+
+    def capture(self, cameras=("left", "right"), truth=None):
+        frames = super().capture(cameras, truth)
+        f = frames.get("left")
+        if f is not None and self.window[0] <= f.stamp_s <= self.window[1]:
+            frames["left"] = dataclasses.replace(f, image=np.full_like(f.image, 110))
+        return frames
+
+
+def test_one_blinded_eye_is_lost_and_recovers_while_the_other_tracks(flat_right):
+    log0, _, _ = flat_right
+    t_track = log0.phases[-1].start_s
+    rig = SimRig(scene="flat", resolution="320x240", seed=0)
+    p0, v = np.asarray(_xy(4.5, 50.0)), np.array([0.0, 0.12])
+    rig.set_target_trajectory(lambda t: target_rest_position(rig.scene, *(p0 + v * t)))
+    tap = _BlindEye(rig, t_track + 0.5, t_track + 1.2)
+    log = Mission(tap, MissionConfig(track_frames=80)).run()
+    ev = evaluate(log, tap)
+    rig.close()
+    assert log.success and log.reacquisitions == 0
+    lost_left = [r.lost["left"] for r in log.track]
+    assert any(lost_left) and not lost_left[-1]  # lost while blind, back afterwards
+    assert sum(lost_left) <= 22  # blind for 0.7 s = 21 frames; re-detected at once
+    assert not any(r.lost["right"] for r in log.track)
+    assert ev["tracking"]["mean_error_px"] < TRACK_MEAN_TOL_PX
+    assert ev["tracking"]["mean_centring_error_px"] < CENTRING_MEAN_TOL_PX
