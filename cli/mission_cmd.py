@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
+from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
 from hw.interface import Frame, FrameTruth, Rig, RigState, TruthRequest
 from hw.spec import SIDES
 
@@ -180,9 +181,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--scene", default="sand", help="built-in scene (flat, sand) or a .toml file")
-    p.add_argument("--seed", type=int, default=0, help="scene layout and sensor noise seed")
-    p.add_argument("--resolution", default="320x240", help="sensor readout mode")
+    add_sim_options(p, resolution="320x240", preset="draft")
     p.add_argument(
         "--target-xyz",
         default=None,
@@ -216,8 +215,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from control.mission import Mission, MissionConfig
     from control.search_planner import PlanError
-    from hw.spec import SpecError
-    from synth.scene import SceneError, target_rest_position
+    from synth.scene import target_rest_position
     from synth.sim_rig import SimRig
 
     if args.frames < 1:
@@ -230,10 +228,15 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{out / 'frames'} is not empty; choose another --out")
     xyz = None if args.target_xyz is None else _xyz(args.target_xyz, "--target-xyz")
     t_wall = time.perf_counter()
-    try:
-        sim = SimRig(scene=args.scene, resolution=args.resolution, seed=args.seed)
-    except (SceneError, SpecError, FileNotFoundError, ValueError) as exc:
-        raise CliError(str(exc)) from None
+    spec, compiled = load_sim_inputs(args)
+    sim = SimRig(
+        resolution=args.resolution,
+        seed=args.seed,
+        backend=args.backend,
+        spec=spec,
+        compiled=compiled,
+        backend_options=backend_options(args),
+    )
     start = np.asarray(sim.scene.target.position_world_m if xyz is None else xyz, float)
     h = math.radians(args.target_heading_deg)
     vel = args.target_speed_m_s * np.array([math.cos(h), math.sin(h)])
