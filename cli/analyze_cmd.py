@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
+from hw.atomic_io import write_text_atomic
 
 #: the paper's reported shares of the outward angle (Sec. 4.3, Figs. 6 and 7)
 PAPER_SHARES = {"overlap": 68.0, "merge": 73.0}
@@ -143,7 +144,7 @@ def run_fov(args: argparse.Namespace) -> int:
             "(resolution) array, whose main-effect columns also carry aliased interactions."
         ),
     }
-    (out / "fov_study.json").write_text(json.dumps(report, indent=2))
+    write_text_atomic(out / "fov_study.json", json.dumps(report, indent=2) + "\n")
     plt = _pyplot()
     _plot_fov_surfaces(plt, out / "fov_surfaces.png", d)
     _plot_main_effects(plt, out / "fov_main_effects.png", head, "FOV radius (m)")
@@ -324,7 +325,7 @@ def run_search(args: argparse.Namespace) -> int:
             **{m: p.to_json() for m, p in example.items()},
         },
     }
-    (out / "search_sweep.json").write_text(json.dumps(report, indent=2))
+    write_text_atomic(out / "search_sweep.json", json.dumps(report, indent=2) + "\n")
     plt = _pyplot()
     _plot_sweep(plt, out / "search_sweep.png", rows, focals)
     _plot_footprint(plt, out / "search_footprint.png", example)

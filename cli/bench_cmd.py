@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
+from hw.atomic_io import write_text_atomic
 
 #: untimed stereo captures before timing (GL context, shader compiles, caches)
 WARMUP_CAPTURES = 3
@@ -278,7 +279,7 @@ def run(args: argparse.Namespace) -> int:
     result["machine"] = _machine()
     text = json.dumps(result, indent=2)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "bench.json").write_text(text + "\n")
+    write_text_atomic(out_dir / "bench.json", text + "\n")
     print(text)
     return 0
 

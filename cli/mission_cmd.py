@@ -17,6 +17,7 @@ import numpy as np
 
 from cli.main import CliError
 from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
+from hw.atomic_io import write_text_atomic
 from hw.interface import Frame, FrameTruth, Rig, RigState, TruthRequest
 from hw.spec import SIDES
 
@@ -284,9 +285,7 @@ def run(args: argparse.Namespace) -> int:
         "paper_timeline_s": PAPER_TIMELINE_S,
     }
     out.mkdir(parents=True, exist_ok=True)
-    tmp = out / "mission.json.tmp"
-    tmp.write_text(json.dumps(doc, indent=1))
-    tmp.replace(out / "mission.json")
+    write_text_atomic(out / "mission.json", json.dumps(doc, indent=1) + "\n")
     _print_summary(log, ev, rig_s, wall, out)
     return 0 if log.success else 1
 

@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from cli.main import CliError
+from hw.atomic_io import write_text_atomic
 
 SCHEMA = "chameleon.perception/1"
 
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         return _run_recording(args, Path(args.dir), json.loads(rec.read_text()))
     doc = perceive_capture(args.dir, args.model)
     out = Path(args.out) if args.out else Path(args.dir) / "perception.json"
-    out.write_text(json.dumps(doc, indent=1) + "\n")
+    write_text_atomic(out, json.dumps(doc, indent=1) + "\n")
     for side, c in doc["cameras"].items():
         if c["detected"]:
             b = c["bearing_deg"]
@@ -112,7 +113,7 @@ def _run_recording(args: argparse.Namespace, rec_dir: Path, index: dict) -> int:
     detected = 0
     for i, name in enumerate(names):
         doc = perceive_capture(rec_dir / name, args.model)
-        (rec_dir / name / "perception.json").write_text(json.dumps(doc, indent=1) + "\n")
+        write_text_atomic(rec_dir / name / "perception.json", json.dumps(doc, indent=1) + "\n")
         detected += sum(bool(c["detected"]) for c in doc["cameras"].values())
         if (i + 1) % max(1, len(names) // 10) == 0:
             print(f"  {i + 1}/{len(names)} captures", file=sys.stderr)

@@ -27,6 +27,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hw.atomic_io import write_text_atomic
+
 SCHEMA = "chameleon.target_model/1"
 H_BINS = 30
 S_BINS = 8
@@ -132,7 +134,7 @@ class TargetModel:
 
     def save(self, path: str | Path) -> None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        Path(path).write_text(json.dumps(self.to_json(), indent=1) + "\n")
+        write_text_atomic(path, json.dumps(self.to_json(), indent=1) + "\n")
 
     @classmethod
     def load(cls, path: str | Path = DEFAULT_MODEL_PATH) -> TargetModel:

@@ -11,12 +11,12 @@ change what was recorded.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hw.atomic_io import write_text_atomic
 from hw.interface import (
     Frame,
     JointState,
@@ -79,9 +79,7 @@ class Recorder(Rig):
 
     def _write_index(self) -> None:
         doc = {"schema": RECORDING_SCHEMA, **self.header, "captures": self.captures}
-        tmp = self.out / ".recording.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=1) + "\n")
-        os.replace(tmp, self.out / "recording.json")
+        write_text_atomic(self.out / "recording.json", json.dumps(doc, indent=1) + "\n")
 
     def close(self) -> None:
         self.rig.close()
