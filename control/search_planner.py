@@ -200,7 +200,10 @@ def plan_search(
     _check_reach(spec, psi, phi, alpha, beta, az0, el0, one_eye)
 
     n_rows = sm.rows(phi, beta, delta)
-    tilts = el0 + sm.slot_centres(phi, beta, delta, n_rows)
+    # rows laid from the top edge down can overshoot a tilt limit at the bottom; pulled
+    # back inside it, the row still reaches the edge (_check_reach) and overlaps more
+    t_lo, t_hi = spec.joint_limits_rad("left_tilt_rad")
+    tilts = np.clip(el0 + sm.slot_centres(phi, beta, delta, n_rows), t_lo, t_hi)
     if one_eye is not None:
         c = sm.slot_centres(psi, alpha, delta, sm.positions_negative(psi, alpha, delta))
         targets = az0 + np.sort(np.concatenate([-c, c]))
@@ -219,6 +222,8 @@ def plan_search(
             "the exact decomposition (pans fixed at -/+(c_1 + c_r)/2, only the neck "
             "stepping) does not fit the joint limits; use method 'auto' or 'optimise'"
         )
+    if not ctx.fits(wps):
+        raise PlanError("the plan's joint angles do not fit the rig's joint limits")
     cov = verify_coverage(wps, (alpha, beta), (psi, phi), (az0, el0), delta)
     if not cov.ok:
         raise PlanError(_coverage_message(cov, delta))

@@ -112,6 +112,18 @@ def test_random_plans_cover_their_roi_within_limits(seed):
                 assert set(w.joints) == set(JOINTS)
 
 
+@pytest.mark.parametrize("centre_el", [-55.0, 30.0])
+def test_rows_near_the_tilt_limits_stay_inside_them(centre_el):
+    """The tilt range is -60..45 deg: rows laid from the top edge must not overshoot it."""
+    spec = RigSpec()
+    roi = (R(160), R(30))
+    for kw in ({"mode": "negative"}, {"mode": "synchronous"}, {"one_eye": "left"}):
+        plan = sp.plan_search(spec, roi, R(8), centre_rad=(0.0, R(centre_el)), **kw)
+        assert plan.coverage.ok and _independent_coverage(plan, R(8))
+        for w in plan.waypoints:
+            check_joint_limits(spec, w.joints)
+
+
 def test_fov_defaults_to_the_camera_model():
     spec = RigSpec()
     plan = sp.plan_search(spec, (R(160), R(36)), R(8), focal_mm=8.0, resolution="640x480")
