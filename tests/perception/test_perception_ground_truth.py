@@ -23,7 +23,7 @@ from hw.transforms import apply_T, invert_T
 from perception.pipeline import Perception
 from perception.scan_decision import decide_scan
 from perception.target_model import TargetModel
-from synth.scene import SCENES_DIR
+from synth.scene import SCENES_DIR, target_rest_position
 from synth.sim_rig import SimRig
 
 pytestmark = pytest.mark.slow  # renders frames; still run by default
@@ -318,6 +318,41 @@ def _inside(f, margin: int = 1) -> bool:
     return x0 >= margin and y0 >= margin and x1 <= w - 1 - margin and y1 <= h - 1 - margin
 
 
+def _papers_scan(rig) -> list:
+    """The paper's four-image negative-correlation scan: neck -20/+20, pans -36/+36 deg."""
+    frames = []
+    for neck in (-20.0, 20.0):
+        rig.command(
+            {
+                "neck_pan_rad": math.radians(neck),
+                "left_pan_rad": math.radians(-36),
+                "right_pan_rad": math.radians(36),
+                "left_tilt_rad": math.radians(-12),
+                "right_tilt_rad": math.radians(-12),
+            }
+        )
+        rig.wait_settled(timeout_s=30.0)
+        frames += list(rig.capture().values())
+    return frames
+
+
+@pytest.mark.parametrize("distance_m", [3.0, 5.0])
+def test_scan_decision_one_target_seen_by_both_eyes_is_no_rival(perception, distance_m):
+    """Straight ahead the right eye (neck -20) and the left eye (neck +20) both see the
+    target; their bearings differ by the parallax (about 4.6 deg at 3 m) but name one target."""
+    rig = SimRig(scene="flat", resolution="320x240", seed=83)
+    try:
+        rig.set_target(target_rest_position(rig.scene, distance_m, 0.0))
+        frames = _papers_scan(rig)
+        seen = [i for i, f in enumerate(frames) if big_enough(f)]
+        assert len(seen) == 2
+        dec = decide_scan(frames, perception)
+        assert dec.found and dec.frame_index in seen
+        assert dec.confidence > 0.9
+    finally:
+        rig.close()
+
+
 def test_scan_decision_on_the_papers_four_image_scan(perception):
     """Negative-correlation scan (neck -20/+20 deg, pans -36/+36 deg, wide): which of the
     four images holds the target, and its bearing; no target: not found."""
@@ -333,19 +368,7 @@ def test_scan_decision_on_the_papers_four_image_scan(perception):
             if not with_target:
                 x, y = -12.0, 0.0
             rig.set_target((x, y, float(hf.height_at(x, y)) + r))
-            frames = []
-            for neck in (-20.0, 20.0):
-                rig.command(
-                    {
-                        "neck_pan_rad": math.radians(neck),
-                        "left_pan_rad": math.radians(-36),
-                        "right_pan_rad": math.radians(36),
-                        "left_tilt_rad": math.radians(-12),
-                        "right_tilt_rad": math.radians(-12),
-                    }
-                )
-                rig.wait_settled(timeout_s=30.0)
-                frames += list(rig.capture().values())
+            frames = _papers_scan(rig)
             dec = decide_scan(frames, perception)
             if not with_target:
                 assert not dec.found and dec.confidence == 0.0
