@@ -119,14 +119,15 @@ class RigState:
 class TargetTruth:
     """What the simulator knows about the target in one camera's image (never for perception).
 
-    `center_px` is the projection of the target's centre (OpenCV pixels), `bbox_px`
+    `center_px` is the projection of the target's centre (OpenCV pixels; None when the
+    centre is behind the camera), `bbox_px`
     (x0, y0, x1, y1) bounds its visible pixels (inclusive), `bearing_rad` (azimuth right +,
     elevation up +) is from the camera's optical centre in the robot's axes, `range_m` from
     the optical centre to the target centre.
     """
 
     visible: bool
-    center_px: tuple[float, float]
+    center_px: tuple[float, float] | None
     bbox_px: tuple[int, int, int, int] | None
     azimuth_rad: float
     elevation_rad: float

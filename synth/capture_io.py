@@ -14,7 +14,6 @@ import json
 import math
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,12 +21,11 @@ from typing import Any
 import cv2
 import numpy as np
 
+from hw.atomic_io import stage_bytes
 from hw.interface import Frame, FrameTruth, JointState, RigState, TargetTruth
 from hw.optics import Intrinsics
 
 SCHEMA = "chameleon.capture/1"
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 class CaptureError(ValueError):
@@ -47,7 +45,7 @@ def _truth_json(t: TargetTruth) -> dict[str, Any]:
     return {
         "visible": t.visible,
         "visible_fraction": t.visible_fraction,
-        "center_px": list(t.center_px),
+        "center_px": list(t.center_px) if t.center_px is not None else None,
         "bbox_px": list(t.bbox_px) if t.bbox_px is not None else None,
         "bearing_deg": {
             "azimuth": math.degrees(t.azimuth_rad),
@@ -60,7 +58,7 @@ def _truth_json(t: TargetTruth) -> dict[str, Any]:
 def _truth_from_json(d: dict[str, Any]) -> TargetTruth:
     return TargetTruth(
         visible=bool(d["visible"]),
-        center_px=tuple(d["center_px"]),
+        center_px=tuple(d["center_px"]) if d["center_px"] is not None else None,
         bbox_px=tuple(d["bbox_px"]) if d["bbox_px"] is not None else None,
         azimuth_rad=math.radians(d["bearing_deg"]["azimuth"]),
         elevation_rad=math.radians(d["bearing_deg"]["elevation"]),
@@ -134,7 +132,7 @@ _FLAT_LIST = re.compile(r"\[[^\[\]{}]*\]")
 
 def dumps_compact(doc: Any) -> str:
     """JSON with one level of indentation per table but every list of numbers on one line."""
-    text = json.dumps(doc, indent=1)
+    text = json.dumps(doc, indent=1, allow_nan=False)
     return _FLAT_LIST.sub(lambda m: " ".join(m.group(0).split()), text)
 
 
@@ -169,19 +167,19 @@ def write_capture(
             blobs[f"{side}_depth.png"] = _encode_png(depth_to_png16(f.truth.depth_m))
     doc = capture_json(frames, header, state)
     blobs["capture.json"] = (dumps_compact(doc) + "\n").encode()
-    tmp_names = {}
+    staged: dict[str, Path] = {}
     try:
         for name, data in blobs.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=out)
-            tmp_names[name] = tmp
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-            os.chmod(tmp, 0o666 & ~_UMASK)
+            staged[name] = stage_bytes(out / name, data)
+        # until the new capture.json lands the directory reads as no capture at all, so a
+        # crash between the renames never pairs an old capture.json with new images
+        (out / "capture.json").unlink(missing_ok=True)
         for name in [n for n in blobs if n != "capture.json"] + ["capture.json"]:
-            os.replace(tmp_names.pop(name), out / name)
+            os.replace(staged[name], out / name)
+            del staged[name]
     finally:
-        for tmp in tmp_names.values():
-            Path(tmp).unlink(missing_ok=True)
+        for tmp in staged.values():
+            tmp.unlink(missing_ok=True)
     return out / "capture.json"
 
 

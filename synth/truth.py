@@ -76,7 +76,7 @@ def target_truth(
         visible = fraction > 0
     return TargetTruth(
         visible=bool(visible),
-        center_px=(float(center[0]), float(center[1])),
+        center_px=(float(center[0]), float(center[1])) if c_cam[2] > 0 else None,
         bbox_px=bbox,
         azimuth_rad=float(az[0]),
         elevation_rad=float(el[0]),
