@@ -24,8 +24,8 @@ model is the paper's: an image at net azimuth phi and tilt theta covers
 
 Scan time: from the start state, each move is rest-to-rest on every joint at once
 (trapezoidal profiles of `hw.motion.move_duration`), the zoom runs with the first move
-(`lens.zoom_travel_s` per full range), and each waypoint then waits `capture_s` for its
-exposure.
+(its own trapezoid: the whole range in `lens.zoom_travel_s`), and each waypoint then
+waits `capture_s` for its exposure.
 """
 
 from __future__ import annotations
@@ -386,8 +386,7 @@ def scan_time_s(spec: RigSpec, waypoints, start: JointState, capture_s: float) -
         for name in JOINTS:
             d = w.joints[name] - prev[name]
             if name.endswith("_focal_mm"):
-                span = spec.lens.focal_max_mm - spec.lens.focal_min_mm
-                t = max(t, abs(d) / span * spec.lens.zoom_travel_s if span > 0 else 0.0)
+                t = max(t, move_duration(d, *spec.joint_speed_accel(name)))
             else:
                 act = spec.actuator(name)
                 t = max(
@@ -499,10 +498,8 @@ class _NegativeProblem:
         self.accel = np.radians([a.max_accel_deg_s2 for a in acts])
         s = ctx.start
         self.start = np.array([getattr(s, n) for n in names])
-        lens = ctx.spec.lens
-        span = lens.focal_max_mm - lens.focal_min_mm
         dz = max(abs(ctx.focal - s.left_focal_mm), abs(ctx.focal - s.right_focal_mm))
-        self.zoom_s = dz / span * lens.zoom_travel_s if span > 0 else 0.0
+        self.zoom_s = move_duration(dz, *ctx.spec.joint_speed_accel("left_focal_mm"))
         order = []
         for q in range(len(self.tilts)):
             order.extend(range(self.r) if q % 2 == 0 else range(self.r - 1, -1, -1))

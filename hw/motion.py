@@ -56,8 +56,16 @@ class MoveProfile:
         if max_speed <= 0 or max_accel <= 0:
             raise ValueError("max_speed and max_accel must be > 0")
         segs: list[tuple[float, float, float, float]] = []
-        t, p, v = t0_s, start, max(-max_speed, min(max_speed, velocity))
+        t, p, v = t0_s, start, float(velocity)
         a = max_accel
+        if abs(v) > max_speed:
+            # a lower speed cap than the current speed: slow down to it at max_accel first
+            tb = (abs(v) - max_speed) / a
+            segs.append((t, p, v, -math.copysign(a, v)))
+            v_new = math.copysign(max_speed, v)
+            p += (v + v_new) / 2 * tb
+            t += tb
+            v = v_new
         d = goal - p
         sgn = 1.0 if d > 0 else (-1.0 if d < 0 else (1.0 if v < 0 else -1.0))
         # work in the goal's direction: u = sgn * v is the speed towards the goal
@@ -89,8 +97,6 @@ class MoveProfile:
                 t += t_cr
             segs.append((t, p, sgn * vp, -sgn * a))
             t += vp / a
-        elif abs(v) > 0:
-            pass  # already braked to rest at the goal
         return cls(t0_s, goal, tuple(segs), t)
 
     @classmethod

@@ -26,6 +26,8 @@ from pathlib import Path
 from typing import Any
 
 SIDES = ("left", "right")
+#: the zoom motor reaches full speed in this fraction of its wide-to-tele travel time
+ZOOM_RAMP_FRACTION = 0.05
 
 
 class SpecError(ValueError):
@@ -259,6 +261,19 @@ class RigSpec:
         )
         r = self.limits[key]
         return math.radians(r.min), math.radians(r.max)
+
+    def joint_speed_accel(self, joint: str) -> tuple[float, float]:
+        """(max speed, max acceleration) of a joint name from `hw.interface.JOINTS`: rad/s
+        and rad/s^2, or mm/s and mm/s^2 for a zoom. The zoom motor ramps up and down in
+        `ZOOM_RAMP_FRACTION` of its travel time each, so that a rest-to-rest move over the
+        whole range (hw.motion) takes exactly `lens.zoom_travel_s`."""
+        if joint.endswith("_focal_mm"):
+            lens = self.lens
+            span = max(lens.focal_max_mm - lens.focal_min_mm, 1e-9)
+            speed = span / (lens.zoom_travel_s * (1.0 - ZOOM_RAMP_FRACTION))
+            return speed, speed / (ZOOM_RAMP_FRACTION * lens.zoom_travel_s)
+        act = self.actuator(joint)
+        return math.radians(act.max_speed_deg_s), math.radians(act.max_accel_deg_s2)
 
     def actuator(self, joint: str) -> ActuatorSpec:
         """Actuator limits of a joint name (``left_pan_rad`` -> ``pan``)."""

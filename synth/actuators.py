@@ -2,8 +2,8 @@
 
 Each axis follows a time-optimal trapezoidal profile (hw.motion.MoveProfile) under its
 speed and acceleration limits and reports settled once it rests at its goal. The zoom
-travels its focal range in `lens.zoom_travel_s`, with a short ramp, so a frame exposed
-mid-zoom sees an intermediate focal length.
+travels its whole focal range in `lens.zoom_travel_s` (short ramps included: see
+RigSpec.joint_speed_accel), so a frame exposed mid-zoom sees an intermediate focal length.
 """
 
 from __future__ import annotations
@@ -13,9 +13,6 @@ import math
 from hw.interface import JOINTS, JointState, RigState, check_joint_limits
 from hw.motion import MoveProfile
 from hw.spec import RigSpec
-
-#: the zoom motor reaches full speed in this fraction of its wide-to-tele travel time
-_ZOOM_RAMP_FRACTION = 0.05
 
 
 class Axis:
@@ -49,18 +46,10 @@ class JointSet:
             left_focal_mm=spec.lens.focal_min_mm, right_focal_mm=spec.lens.focal_min_mm
         )
         check_joint_limits(spec, initial.as_dict())
-        self.axes: dict[str, Axis] = {}
-        lens = spec.lens
-        zoom_speed = (lens.focal_max_mm - lens.focal_min_mm) / lens.zoom_travel_s
-        zoom_accel = zoom_speed / (_ZOOM_RAMP_FRACTION * lens.zoom_travel_s)
-        for name, value in initial.as_dict().items():
-            if name.endswith("_focal_mm"):
-                self.axes[name] = Axis(value, max(zoom_speed, 1e-9), max(zoom_accel, 1e-9))
-            else:
-                act = spec.actuator(name)
-                self.axes[name] = Axis(
-                    value, math.radians(act.max_speed_deg_s), math.radians(act.max_accel_deg_s2)
-                )
+        self.axes: dict[str, Axis] = {
+            name: Axis(value, *spec.joint_speed_accel(name))
+            for name, value in initial.as_dict().items()
+        }
 
     def command(
         self, now_s: float, targets: dict[str, float], speeds: dict[str, float] | None = None

@@ -261,3 +261,21 @@ def test_optimiser_matches_brute_force_with_three_positions():
                     best = min(best, sp.scan_time_s(spec, wps, start, 1 / 30))
     assert plan.scan_time_s <= best + 1e-6
     assert plan.scan_time_s >= best - 0.05
+
+
+def test_scan_time_matches_the_simulated_rig():
+    """The planner's cost of a move (zoom included) is what the simulator takes."""
+    from synth.sim_rig import SimRig
+
+    spec = RigSpec()
+    plan = sp.plan_search(spec, (R(60), R(10)), R(2), focal_mm=30.0, resolution="320x240")
+    w0 = plan.waypoints[0]
+    start = JointState()
+    planned = sp.scan_time_s(spec, [w0], start, 0.0)
+    rig = SimRig("flat", "320x240", seed=0, spec=spec)
+    rig.command(w0.joints)
+    while not rig.state().all_settled:
+        rig.wait(1e-3)
+    assert rig.now_s() == pytest.approx(planned, abs=1.5e-3)
+    # the zoom (6 -> 30 mm) is the slowest joint here, so this tests its time model
+    assert planned == pytest.approx(move_duration(24.0, *spec.joint_speed_accel("left_focal_mm")))

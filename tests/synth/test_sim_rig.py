@@ -8,7 +8,7 @@ import pytest
 
 from hw.interface import JointLimitError, JointState, TruthRequest
 from hw.kinematics import pixel_to_bearing
-from hw.motion import move_duration
+from hw.motion import MoveProfile, move_duration
 from hw.transforms import invert_T
 from synth.sim_rig import SimRig
 
@@ -61,9 +61,21 @@ def test_frames_at_30fps_and_mid_zoom_focal_length():
         assert f.intrinsics.fx == pytest.approx(f.intrinsics.focal_mm * 1e-3 / 12.8e-6)
     np.testing.assert_allclose(np.diff(stamps), 1 / 30, atol=1e-12)
     assert focals[0] == 6.0 and all(np.diff(focals) > 0) and focals[-1] < 36.0
-    # zoom takes zoom_travel_s from end to end
-    rig.wait(rig.spec.lens.zoom_travel_s)
-    assert rig.state().positions.left_focal_mm == 36.0
+    # the focal length of each frame is the zoom's profile at the start of its exposure
+    speed, accel = rig.spec.joint_speed_accel("left_focal_mm")
+    profile = MoveProfile.plan(0.0, 6.0, 0.0, 36.0, speed, accel)
+    np.testing.assert_allclose(focals, [profile.at(t)[0] for t in stamps], atol=1e-12)
+
+
+def test_zoom_travels_its_whole_range_in_the_lens_travel_time():
+    rig = SimRig("flat", "320x240", seed=0)
+    travel = rig.spec.lens.zoom_travel_s
+    rig.command({"right_focal_mm": 36.0})
+    rig.wait(travel - 1e-3)
+    assert not rig.state().settled["right_focal_mm"]
+    rig.wait(2e-3)
+    assert rig.state().settled["right_focal_mm"]
+    assert rig.state().positions.right_focal_mm == 36.0
 
 
 def test_body_drives_and_follows_terrain():
