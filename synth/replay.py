@@ -5,12 +5,15 @@ directory as `chameleon render` writes, with ``capture.json``) plus ``recording.
 listing them. `ReplayRig` returns the recorded frames, bit for bit, with their stamps,
 joint states, intrinsics, poses and truth: what consumes the frames cannot tell a replay
 from the live run. Commands are checked against the joint limits and logged, but cannot
-change what was recorded.
+change what was recorded. Limits of the format: angles are stored in degrees (they round-trip
+to ~1e-15 rad), depth as 16-bit millimetres (saturating at 65.535 m), the rig state only at
+each capture, and the rig spec by name only (pass `spec=` to replay a run of another spec).
 """
 
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +136,8 @@ class ReplayRig(Rig):
         return next(iter(self._current.frames.values())).T_world_robot
 
     def wait(self, duration_s: float) -> None:
+        if not duration_s >= 0:
+            raise ValueError(f"wait duration must be >= 0 s, got {duration_s}")
         self._clock_s += duration_s
 
     def capture(self, cameras=SIDES, truth: TruthRequest | None = None) -> dict[str, Frame]:
@@ -146,16 +151,16 @@ class ReplayRig(Rig):
             raise ValueError(f"the recording has no {', '.join(missing)} camera frames")
         frames = {c: cap.frames[c] for c in cameras}
         self._clock_s = max(self._clock_s, next(iter(frames.values())).stamp_s)
-        if truth is not None and not truth.mask:
-            frames = {
-                c: f if f.truth is None else _drop_extras(f, truth) for c, f in frames.items()
-            }
-        return frames
+        truth = truth or TruthRequest()
+        return {c: _as_requested(f, truth) for c, f in frames.items()}
 
 
-def _drop_extras(f: Frame, truth: TruthRequest) -> Frame:
-    from dataclasses import replace
-
+def _as_requested(f: Frame, truth: TruthRequest) -> Frame:
+    """The frame with the truth a live rig would have attached for this request."""
+    if f.truth is None:
+        return f
+    if not (truth.target or truth.mask or truth.depth):
+        return f.without_truth()
     t = f.truth
     return replace(
         f,

@@ -74,3 +74,27 @@ def test_replay_checks_limits_and_refuses_a_used_directory(tmp_path):
     with pytest.raises(FileNotFoundError, match="not a recording"):
         ReplayRig(tmp_path)
     sim.close()
+
+
+def test_replay_attaches_the_truth_a_live_rig_would(tmp_path):
+    sim = SimRig("flat", "320x240", seed=1)
+    rec = Recorder(sim, tmp_path / "rec")
+    for _ in range(4):
+        rec.capture(truth=TruthRequest(mask=True, depth=True))
+    sim.close()
+    replay = ReplayRig(tmp_path / "rec")
+    live = SimRig("flat", "320x240", seed=1)
+    for req in (
+        None,
+        TruthRequest(target=False),
+        TruthRequest(mask=True),
+        TruthRequest(depth=True),
+    ):
+        a, b = live.capture(truth=req)["left"], replay.capture(truth=req)["left"]
+        assert (a.truth is None) == (b.truth is None)
+        if a.truth is not None:
+            assert (a.truth.mask is None) == (b.truth.mask is None)
+            assert (a.truth.depth_m is None) == (b.truth.depth_m is None)
+    live.close()
+    with pytest.raises(ValueError, match="wait duration"):
+        replay.wait(-5.0)
