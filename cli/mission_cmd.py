@@ -247,23 +247,24 @@ def run(args: argparse.Namespace) -> int:
         return target_rest_position(sim.scene, float(x), float(y))
 
     sim.set_target_trajectory(trajectory)
-    rig: Rig = sim
-    if args.record:
-        from synth.replay import Recorder
-
-        rig = Recorder(sim, out / "frames", header={"scene": args.scene, "seed": args.seed})
-    tap = TruthTap(rig, strip=True)
     cfg = MissionConfig(
         roi_rad=(math.radians(roi[0]), math.radians(roi[1])),
         track_frames=args.frames,
         follow=not args.no_follow,
     )
     try:
-        try:
-            mission = Mission(tap, cfg)
-        except PlanError as exc:
-            raise CliError(f"--roi-deg {args.roi_deg}: {exc}") from None
-        log = mission.run()
+        Mission(TruthTap(sim, strip=True), cfg)  # plans the search: bad input fails here
+    except PlanError as exc:
+        sim.close()
+        raise CliError(f"--roi-deg {args.roi_deg}: {exc}") from None
+    rig: Rig = sim
+    if args.record:
+        from synth.replay import Recorder
+
+        rig = Recorder(sim, out / "frames", header={"scene": args.scene, "seed": args.seed})
+    tap = TruthTap(rig, strip=True)
+    try:
+        log = Mission(tap, cfg).run()
     finally:
         sim.close()
     wall = time.perf_counter() - t_wall

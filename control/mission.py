@@ -120,6 +120,32 @@ class MissionConfig:
             raise ValueError(f"zoom_step_ratio must be > 1, got {self.zoom_step_ratio}")
         if not self.turn_rate_rad_s > 0:
             raise ValueError(f"turn_rate_rad_s must be > 0, got {self.turn_rate_rad_s}")
+        for name in ("align_attempts",):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("zoom_max_steps", "max_reacquisitions"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        positive = (
+            "default_range_m",
+            "settle_timeout_s",
+            "follow_max_speed_m_s",
+            "follow_max_yaw_rad_s",
+        )
+        for name in positive:
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v:g}")
+        for name in (
+            "filter_beta",
+            "follow_yaw_gain",
+            "follow_range_gain",
+            "overlap_rad",
+            "align_tolerance_rad",
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0, got {v:g}")
 
 
 @dataclass
@@ -441,12 +467,13 @@ class Mission:
                     b.azimuth_rad, b.elevation_rad
                 )
             z = robot_to_world(f0.T_world_robot, p_meas)
-            dt = max(f0.stamp_s - t_prev, 1e-6)
+            dt = f0.stamp_s - t_prev
             t_prev = f0.stamp_s
-            pred = tgt.position_world + tgt.velocity_world * dt
+            pred = tgt.position_world + tgt.velocity_world * max(dt, 0.0)
             innov = z - pred
             tgt.position_world = pred + cfg.filter_alpha * innov
-            tgt.velocity_world = tgt.velocity_world + cfg.filter_beta / dt * innov
+            if dt > 1e-3:  # frames with (nearly) the same stamp carry no velocity
+                tgt.velocity_world = tgt.velocity_world + cfg.filter_beta / dt * innov
             tgt.velocity_world[2] = 0.0
             mid = 0.5 * sum(frames[s].T_robot_cam[:3, 3] for s in ok) if len(ok) == 2 else None
             p_now = world_to_robot(f0.T_world_robot, tgt.position_world)

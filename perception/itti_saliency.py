@@ -129,7 +129,9 @@ def itti_saliency(rgb: np.ndarray, levels: IttiLevels | None = None) -> np.ndarr
         for c in lv.centres:
             fc = feats[c][name]
             for d in lv.deltas:
-                fs = cv2.resize(feats[c + d][name], (fc.shape[1], fc.shape[0]), cv2.INTER_LINEAR)
+                fs = cv2.resize(
+                    feats[c + d][name], (fc.shape[1], fc.shape[0]), interpolation=cv2.INTER_LINEAR
+                )
                 nm = normalize_map(np.abs(fc - fs))
                 acc += cv2.resize(nm, (mw, mh), interpolation=cv2.INTER_AREA)
         return acc

@@ -123,3 +123,15 @@ def test_bad_input_exits_2(capsys, tmp_path, argv, msg):
     rc, _, err = _run(capsys, "mission", *argv, "--out", str(tmp_path / "x"))
     assert rc == 2 and msg in err
     assert not (tmp_path / "x").exists()
+
+
+def test_unplannable_roi_with_record_writes_nothing(tmp_path, capsys):
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[limits.neck_pan_deg]\nmin = -10\nmax = 10\n")
+    out = tmp_path / "m"
+    code = cli_main.main(
+        ["mission", "--rig", str(rig), "--roi-deg", "300x24", "--record", "--out", str(out)]
+    )
+    assert code == 2
+    assert "uncovered" in capsys.readouterr().err
+    assert not out.exists()

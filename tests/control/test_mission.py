@@ -241,3 +241,18 @@ def test_one_blinded_eye_is_lost_and_recovers_while_the_other_tracks(flat_right)
     assert not any(r.lost["right"] for r in log.track)
     assert ev["tracking"]["mean_error_px"] < TRACK_MEAN_TOL_PX
     assert ev["tracking"]["mean_centring_error_px"] < CENTRING_MEAN_TOL_PX
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("align_attempts", 0),
+        ("default_range_m", 0.0),
+        ("filter_beta", -0.1),
+        ("zoom_max_steps", -1),
+        ("settle_timeout_s", float("nan")),
+    ],
+)
+def test_config_refuses_values_that_would_break_the_mission(field, value):
+    with pytest.raises(ValueError, match=field):
+        MissionConfig(**{field: value})
