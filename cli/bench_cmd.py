@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
+from cli.sim_options import check_out_dir, seed_type
 from hw.atomic_io import write_text_atomic
 
 #: untimed stereo captures before timing (GL context, shader compiles, caches)
@@ -258,9 +259,20 @@ def _machine() -> dict:
 def run(args: argparse.Namespace) -> int:
     from hw.optics import parse_resolution
     from hw.spec import RigSpec, SpecError
+    from synth.scene import SceneError, load_scene
 
-    if args.frames < 1:
-        raise CliError(f"--frames must be at least 1, got {args.frames}")
+    for flag, value, lo in (
+        ("--frames", args.frames, 1),
+        ("--blender-frames", args.blender_frames, 1),
+        ("--blender-batch", args.blender_batch, 0),
+    ):
+        if value < lo:
+            raise CliError(f"{flag} must be at least {lo}, got {value}")
+    try:
+        load_scene(args.scene)
+    except SceneError as exc:
+        raise CliError(f"--scene: {exc}") from None
+    check_out_dir(args.out)
     sections = [s for s in args.sections.split(",") if s]
     unknown = [s for s in sections if s not in SECTIONS]
     if unknown or not sections:
@@ -303,7 +315,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, default=60, help="timed stereo captures per case")
     p.add_argument("--resolutions", default="320x240,640x480", help="comma-separated modes")
     p.add_argument("--scene", default="sand", help="built-in scene or a .toml file")
-    p.add_argument("--seed", type=int, default=0, help="scene and noise seed")
+    p.add_argument("--seed", type=seed_type, default=0, help="scene and noise seed")
     p.add_argument("--sections", default=",".join(DEFAULT_SECTIONS), help="what to time")
     p.add_argument("--out", default="renders", help="output folder")
     p.add_argument("--blender-frames", type=int, default=3, help="blender: frames per preset")

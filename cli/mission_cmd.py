@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
-from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
+from cli.sim_options import add_sim_options, backend_options, check_in_world, load_sim_inputs
 from hw.atomic_io import write_text_atomic
 from hw.interface import Frame, FrameTruth, Rig, RigState, TruthRequest
 from hw.spec import SIDES
@@ -228,6 +228,8 @@ def run(args: argparse.Namespace) -> int:
     if args.record and (out / "frames").exists() and any((out / "frames").iterdir()):
         raise CliError(f"{out / 'frames'} is not empty; choose another --out")
     xyz = None if args.target_xyz is None else _xyz(args.target_xyz, "--target-xyz")
+    if xyz is not None:
+        check_in_world(xyz[:2], "--target-xyz")
     t_wall = time.perf_counter()
     spec, compiled = load_sim_inputs(args)
     sim = SimRig(

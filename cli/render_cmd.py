@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from cli.main import CliError
-from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
+from cli.sim_options import add_sim_options, backend_options, check_in_world, load_sim_inputs
 
 
 def _floats(text: str, n: tuple[int, ...], flag: str) -> list[float]:
@@ -75,8 +75,11 @@ def run(args: argparse.Namespace) -> int:
         check_joint_limits(spec, joints.as_dict())
     except JointLimitError as exc:
         raise CliError(f"{exc} (see --rig to change the rig's limits)") from None
+    check_in_world((rx, ry), "--robot-pose")
     if args.target_xyz is not None:
-        compiled = compiled.with_target_at(tuple(_floats(args.target_xyz, (3,), "--target-xyz")))
+        txyz = tuple(_floats(args.target_xyz, (3,), "--target-xyz"))
+        check_in_world(txyz[:2], "--target-xyz")
+        compiled = compiled.with_target_at(txyz)
 
     from synth.sim_rig import SimRig
 

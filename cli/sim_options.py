@@ -25,18 +25,61 @@ def add_sim_options(
         help="Blender quality: draft (fast preview) or validation (denoised, depth of field)",
     )
     p.add_argument("--resolution", default=resolution, help="sensor readout mode")
-    p.add_argument("--seed", type=int, default=0, help="scene layout and sensor noise seed")
+    p.add_argument("--seed", type=seed_type, default=0, help="scene layout and sensor noise seed")
     p.add_argument("--rig", default=None, help="TOML file overriding the rig spec")
 
 
+#: how far from the world origin positions may lie (m): the ground's far skirt
+WORLD_RADIUS_M = 400.0
+
+
+def seed_type(text: str) -> int:
+    """argparse type: a seed is a non-negative integer."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"a seed is a non-negative integer, got {text!r}"
+        ) from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a non-negative integer, got {v}")
+    return v
+
+
+def check_out_dir(path: str) -> None:
+    """An output directory may exist, but must not be a file."""
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"--out {path} is a file; give a directory")
+
+
+def check_in_world(xy: tuple[float, float], flag: str) -> None:
+    """Positions must lie on the ground the scene has (within WORLD_RADIUS_M of the origin)."""
+    if max(abs(xy[0]), abs(xy[1])) > WORLD_RADIUS_M:
+        raise CliError(
+            f"{flag} {xy[0]:g},{xy[1]:g} lies off the ground; x and y must be within "
+            f"-{WORLD_RADIUS_M:g}..{WORLD_RADIUS_M:g} m"
+        )
+
+
 def load_sim_inputs(args: argparse.Namespace):
-    """(RigSpec, CompiledScene) from the shared options; CliError names what is wrong."""
+    """(RigSpec, CompiledScene) from the shared options; CliError names what is wrong.
+    Also checks `args.out` (when there is one) before anything is rendered."""
+    if getattr(args, "out", None):
+        check_out_dir(args.out)
     from hw.spec import RigSpec, SpecError
     from synth.scene import SceneError, compile_scene, load_scene
 
     try:
         spec = RigSpec.load(args.rig)
         spec.sensor.mode(args.resolution)
+        if any(spec.sensor.distortion):
+            raise SpecError(
+                "the simulator renders no lens distortion; set [sensor] distortion to "
+                "[0, 0, 0, 0, 0] in the rig file for simulation"
+            )
         compiled = compile_scene(load_scene(args.scene), args.seed)
     except (SpecError, SceneError) as exc:
         raise CliError(str(exc)) from None

@@ -64,6 +64,11 @@ class SimRig(Rig):
         compiled: CompiledScene | None = None,
     ):
         self.spec = spec or RigSpec()
+        if any(self.spec.sensor.distortion):
+            raise ValueError(
+                "the simulator renders no lens distortion; give a rig spec whose "
+                "sensor.distortion is all zeros"
+            )
         self.mode = self.spec.sensor.mode(resolution)
         self.resolution = resolution
         self.seed = seed

@@ -63,3 +63,19 @@ def test_blender_section_keeps_stdout_pure_json(tmp_path, capfd):
     for key in ("draft_s_per_frame", "validation_s_per_frame", "bare_s_per_frame"):
         assert row[key] > 0
     assert json.loads((out / "bench.json").read_text())["blender"]["320x240"] == row
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--blender-frames", "0"], "--blender-frames"),
+        (["--blender-batch", "-5"], "--blender-batch"),
+        (["--sections", "blender", "--scene", "nope"], "nope"),
+        (["--seed", "-2"], "non-negative"),
+    ],
+)
+def test_more_bad_input_exits_2(tmp_path, capsys, argv, message):
+    out = tmp_path / "bench"
+    assert cli_main.main(["bench", *argv, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()

@@ -105,3 +105,15 @@ def test_blender_backend_dataset(tmp_path):
     )
     doc = json.loads((out / "000000" / "capture.json").read_text())
     assert doc["backend"] == "blender" and doc["cameras"]["left"]["target"]["visible"]
+
+
+def test_distortion_and_a_file_as_out_are_refused(tmp_path, capsys):
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[sensor]\ndistortion = [0.1, 0, 0, 0, 0]\n")
+    assert main(["dataset", *ARGS, "--rig", str(rig), "--out", str(tmp_path / "d")]) == 2
+    assert "distortion" in capsys.readouterr().err
+    f = tmp_path / "file"
+    f.write_text("keep me")
+    assert main(["dataset", *ARGS, "--out", str(f)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    assert f.read_text() == "keep me"

@@ -103,6 +103,5 @@ def test_rig_file_limits_switch_to_the_optimiser(tmp_path, capsys):
 
 
 def test_help(capsys):
-    with pytest.raises(SystemExit) as e:
-        cli_main.main(["plan", "--help"])
-    assert e.value.code == 0 and "--roi-deg" in capsys.readouterr().out
+    assert cli_main.main(["plan", "--help"]) == 0
+    assert "--roi-deg" in capsys.readouterr().out

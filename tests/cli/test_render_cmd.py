@@ -128,6 +128,9 @@ def test_capture_json_projects_with_cv2(capture):
         (["--scene", "moon"], ["moon", "flat, sand"]),
         (["--target-xyz", "4,0.5"], ["--target-xyz", "3"]),
         (["--tilt-deg", "abc"], ["--tilt-deg", "abc"]),
+        (["--seed", "-1"], ["--seed", "non-negative"]),
+        (["--robot-pose", "1000,0,0"], ["--robot-pose", "-400..400"]),
+        (["--target-xyz", "0,-900,0"], ["--target-xyz", "-400..400"]),
     ],
 )
 def test_bad_input_exits_nonzero_and_writes_nothing(tmp_path, capsys, extra, words):
