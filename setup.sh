@@ -10,6 +10,23 @@ cd "$(dirname "$0")"
 
 say() { printf 'setup: %s\n' "$*"; }
 
+# apt-get install as root, or through sudo without a password prompt (CI has no terminal)
+apt_install() {
+  local SUDO=""
+  if [ "$(id -u)" -ne 0 ]; then
+    if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then
+      SUDO="sudo -n"
+    else
+      say "error: need root to install: $*"
+      say "run as root: apt-get update && apt-get install -y --no-install-recommends $*"
+      exit 1
+    fi
+  fi
+  export DEBIAN_FRONTEND=noninteractive
+  $SUDO apt-get update -qq
+  $SUDO apt-get install -y -qq --no-install-recommends "$@" >/dev/null
+}
+
 # --- system libraries ------------------------------------------------------------------
 DEB_PACKAGES=(libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri libglx-mesa0 libgles2
   libx11-6 libxrender1 libxxf86vm1 libxfixes3 libxi6 libxkbcommon0 libsm6 libice6)
@@ -20,15 +37,7 @@ if command -v dpkg-query >/dev/null 2>&1; then
   done
   if [ ${#missing[@]} -gt 0 ]; then
     say "installing system libraries: ${missing[*]}"
-    SUDO=""
-    [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-    if [ -n "$SUDO" ] && ! command -v sudo >/dev/null 2>&1; then
-      say "error: need root (or sudo) to install ${missing[*]}; run: apt-get install ${missing[*]}"
-      exit 1
-    fi
-    export DEBIAN_FRONTEND=noninteractive
-    $SUDO apt-get update -qq
-    $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+    apt_install "${missing[@]}"
   fi
 else
   say "not a Debian system: make sure EGL (Mesa) and libGL are installed"
@@ -46,6 +55,21 @@ fi
 if [ -z "$PY" ]; then
   say "error: Python 3.11 is required (bpy 5.0.1 supports exactly 3.11); set PYTHON=/path/to/python3.11"
   exit 1
+fi
+if ! "$PY" -c 'import ensurepip, venv' >/dev/null 2>&1; then
+  if command -v dpkg-query >/dev/null 2>&1; then
+    say "$PY cannot make virtual environments: installing python3.11-venv"
+    apt_install python3.11-venv
+  else
+    say "error: $PY lacks the venv/ensurepip modules; install them for Python 3.11"
+    exit 1
+  fi
+fi
+# a .venv left half-made by an earlier failure (no pip, or another Python) is made anew
+if [ -x .venv/bin/python ] && ! .venv/bin/python -c \
+    'import sys, pip; sys.exit(sys.version_info[:2] != (3, 11))' >/dev/null 2>&1; then
+  say "the existing .venv is broken or not Python 3.11: making it anew"
+  rm -rf .venv
 fi
 if [ ! -x .venv/bin/python ]; then
   say "creating .venv with $PY"
