@@ -2,7 +2,8 @@
 
 The body integrates (forward speed, yaw rate) commands exactly (arcs), rests its four
 wheels on the terrain to get heave, roll and pitch, and on sand adds a seeded,
-speed-dependent vibration (a sum of sinusoids at 6-18 Hz) that shakes the cameras. The
+speed-dependent vibration (a sum of sinusoids at 6-18 Hz, none at rest) that shakes the
+cameras. The
 pose *estimate* it reports is what odometry plus an inclinometer would give: the true
 planar pose and terrain attitude, without the vibration.
 """
@@ -95,17 +96,9 @@ class Body:
         if self.vibration_rad <= 0:
             return 0.0, 0.0, 0.0
         b = self.spec.body
-        level = self.vibration_rad * (
-            0.15
-            + 0.85
-            * min(
-                1.0,
-                (
-                    abs(self.v) / b.max_forward_m_s
-                    + abs(self.w) / math.radians(b.max_yaw_rate_deg_s)
-                ),
-            )
-        )
+        # the shake comes from the wheels rolling over the sand: none at rest
+        motion = abs(self.v) / b.max_forward_m_s + abs(self.w) / math.radians(b.max_yaw_rate_deg_s)
+        level = self.vibration_rad * min(1.0, motion)
         osc = (self._vib_amp * np.sin(2 * math.pi * self._vib_freq * t_s + self._vib_phase)).sum(1)
         return float(osc[0] * level * 0.05), float(osc[1] * level), float(osc[2] * level)
 

@@ -2,8 +2,6 @@
 
 import json
 
-import pytest
-
 import cli.main as cli_main
 
 

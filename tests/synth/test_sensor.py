@@ -41,3 +41,22 @@ def test_saturation_clips():
     m = SensorModel(SENSOR, 4, seed=0)
     img = m.apply(np.full((8, 8, 3), 5.0, np.float32), np.random.default_rng(0))
     assert np.all(img == 255)
+
+
+def test_binning_sums_charge_and_reads():
+    for b in (1, 2, 4):
+        m = SensorModel(SENSOR, binning=b, seed=0)
+        assert m.full_well_e == SENSOR.full_well_e * b * b  # b^2 native pixels summed
+        assert m.read_noise_e == SENSOR.read_noise_e * b  # b^2 reads in quadrature
+
+
+def test_2x2_binning_doubles_the_shot_noise_limited_snr():
+    """Four times the charge at the same radiance: twice the SNR (full well scaling as b
+    instead of b^2 would give only sqrt(2))."""
+    rad = np.full((240, 320, 3), 0.2, np.float32)
+    snr = []
+    for b in (1, 2):
+        img = SensorModel(SENSOR, b, seed=0).apply(rad, np.random.default_rng(1))
+        lin = srgb_decode(img / 255.0)
+        snr.append(lin.mean() / lin.std())
+    assert snr[1] / snr[0] == pytest.approx(2.0, rel=0.08)
