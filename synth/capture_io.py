@@ -87,10 +87,9 @@ def capture_json(
     first = next(iter(frames.values()))
     truth = first.truth
     doc: dict[str, Any] = {"schema": SCHEMA, **header, "stamp_s": first.stamp_s}
-    doc["robot"] = {
-        "T_world_robot": (truth.T_world_robot if truth else first.T_world_robot).tolist(),
-        "T_world_robot_estimate": first.T_world_robot.tolist(),
-    }
+    doc["robot"] = {"T_world_robot_estimate": first.T_world_robot.tolist()}
+    if truth is not None:  # the true pose exists only where a simulator knew it
+        doc["robot"]["T_world_robot"] = truth.T_world_robot.tolist()
     doc["joints"] = first.joints.to_json()
     if truth is not None:
         doc["target"] = {
@@ -206,7 +205,7 @@ def read_capture(cap_dir: str | Path, with_truth: bool = True) -> Capture:
         raise CaptureError(f"{path}: schema is {doc.get('schema')!r}, expected {SCHEMA!r}")
     try:
         joints = JointState.from_json(doc["joints"])
-        T_est = np.array(doc["robot"].get("T_world_robot_estimate", doc["robot"]["T_world_robot"]))
+        T_est = np.array(doc["robot"]["T_world_robot_estimate"])
         frames = {}
         for side, c in doc["cameras"].items():
             K = np.array(c["K"], float)

@@ -19,7 +19,7 @@ from hw.optics import Intrinsics
 from hw.transforms import apply_T, invert_T
 from synth.compiled import CompiledScene
 
-_N_SAMPLES = 48
+_N_SAMPLES = 96
 
 
 def _occluded(scene: CompiledScene, origin: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -96,7 +96,7 @@ def _sampled_fraction(scene, target_world, origin, T_cam_world, intr, want_bbox=
     to_cam = origin - target_world
     to_cam /= np.linalg.norm(to_cam) + 1e-12
     normals = part.normals @ R.T
-    idx = np.flatnonzero(normals @ to_cam > 0.05)
+    idx = np.flatnonzero(normals @ to_cam > 0.0)
     if len(idx) > _N_SAMPLES:
         idx = idx[np.linspace(0, len(idx) - 1, _N_SAMPLES).astype(int)]
     pts = target_world + part.vertices[idx] @ R.T - normals[idx] * 1e-3
@@ -117,10 +117,11 @@ def _sampled_fraction(scene, target_world, origin, T_cam_world, intr, want_bbox=
     if not ok.any():
         return fraction, None
     u, v = uv[ok, 0], uv[ok, 1]
+    # a pixel is the target's when its centre is covered: OpenCV pixel centres at integers
     bbox = (
-        int(max(0, math.floor(u.min()))),
-        int(max(0, math.floor(v.min()))),
-        int(min(intr.width - 1, math.ceil(u.max()))),
-        int(min(intr.height - 1, math.ceil(v.max()))),
+        int(max(0, math.ceil(u.min() - 0.5))),
+        int(max(0, math.ceil(v.min() - 0.5))),
+        int(min(intr.width - 1, math.floor(u.max() + 0.5))),
+        int(min(intr.height - 1, math.floor(v.max() + 0.5))),
     )
     return fraction, bbox

@@ -233,3 +233,32 @@ def test_speed_caps_and_bad_speeds_move_nothing():
     assert abs(rig.state().velocities["left_pan_rad"]) <= math.radians(10) + 1e-12
     rig.wait(1.0)
     assert rig.state().settled["left_pan_rad"]
+
+
+def test_cheap_truth_agrees_with_the_mask():
+    """Without a mask, visibility and bbox come from surface samples: within 1 px."""
+    from synth.truth import target_truth
+    from synth.views import aim_eyes, ground_point_ahead
+
+    rig = SimRig("sand", "320x240", seed=3)
+    rng = np.random.default_rng(0)
+    checked = 0
+    for _ in range(12):
+        t = ground_point_ahead(rig.scene, rng, (2.5, 12.0))
+        rig.set_target(t)
+        aim_eyes(rig, t, offset_rad=tuple(np.radians(rng.uniform([-12, -8], [12, 8]))))
+        f = rig.capture(("left",), TruthRequest(mask=True))["left"]
+        cheap = target_truth(
+            rig.scene,
+            np.array(f.truth.target_position_world_m),
+            f.truth.T_world_robot,
+            f.truth.T_world_cam,
+            f.intrinsics,
+        )
+        assert cheap.visible == f.truth.target.visible
+        if cheap.visible:
+            checked += 1
+            diff = np.subtract(cheap.bbox_px, f.truth.target.bbox_px)
+            assert np.abs(diff).max() <= 1, (cheap.bbox_px, f.truth.target.bbox_px)
+    rig.close()
+    assert checked >= 8
