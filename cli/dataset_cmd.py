@@ -39,7 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--views", type=int, default=20, help="number of stereo views")
     p.add_argument("--focal-mm", type=float, default=6.0, help="zoom of both eyes")
     p.add_argument("--distance-m", default="2.5,14", help="MIN,MAX target distance")
-    p.add_argument("--offset-deg", default="14,9", help="max random PAN,TILT aim offset")
+    p.add_argument(
+        "--offset-deg",
+        default=None,
+        help="max random PAN,TILT aim offset (default: 3/4 of the half field of view at "
+        "--focal-mm, so the target lands anywhere in the image at any zoom)",
+    )
     p.add_argument("--out", default="renders/dataset", help="output directory")
     p.set_defaults(func=run)
 
@@ -58,6 +63,7 @@ def _two(text: str, flag: str, lo: float, ordered: bool) -> tuple[float, float]:
 
 def run(args: argparse.Namespace) -> int:
     from hw.interface import JointLimitError, TruthRequest, check_joint_limits
+    from hw.optics import intrinsics_for
     from synth.replay import Recorder
     from synth.sim_rig import SimRig
     from synth.views import aim_eyes, ground_point_ahead
@@ -65,12 +71,17 @@ def run(args: argparse.Namespace) -> int:
     if args.views < 1:
         raise CliError(f"--views must be at least 1, got {args.views}")
     distance = _two(args.distance_m, "--distance-m", 0.5, ordered=True)
-    offset = _two(args.offset_deg, "--offset-deg", 0.0, ordered=False)
+    offset = None
+    if args.offset_deg is not None:
+        offset = _two(args.offset_deg, "--offset-deg", 0.0, ordered=False)
     spec, compiled = load_sim_inputs(args)
     try:
         check_joint_limits(spec, {"left_focal_mm": args.focal_mm})
     except JointLimitError as exc:
         raise CliError(str(exc)) from None
+    if offset is None:
+        intr = intrinsics_for(spec, args.focal_mm, args.resolution)
+        offset = tuple(0.75 * math.degrees(f / 2) for f in (intr.fov_h_rad, intr.fov_v_rad))
     out = Path(args.out)
     if out.exists() and any(out.iterdir()):
         raise CliError(f"{out} is not empty; give a new or empty --out directory")

@@ -117,3 +117,17 @@ def test_distortion_and_a_file_as_out_are_refused(tmp_path, capsys):
     assert main(["dataset", *ARGS, "--out", str(f)]) == 2
     assert "is a file" in capsys.readouterr().err
     assert f.read_text() == "keep me"
+
+
+def test_aim_offsets_follow_the_zoom(tmp_path, capsys):
+    """At long focus the default offsets shrink with the field of view: the target stays
+    in view (fixed 14 x 9 deg offsets left it out of 3 images in 4 at 36 mm)."""
+    out = tmp_path / "tele"
+    assert main(["dataset", *ARGS, "--views", "6", "--focal-mm", "36", "--out", str(out)]) == 0
+    index = json.loads((out / "recording.json").read_text())
+    seen = sum(
+        json.loads((out / n / "capture.json").read_text())["cameras"][s]["target"]["visible"]
+        for n in index["captures"]
+        for s in ("left", "right")
+    )
+    assert seen >= 10
