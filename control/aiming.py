@@ -11,28 +11,7 @@ import math
 import numpy as np
 
 from hw.interface import Rig, check_joint_limits
-from hw.kinematics import RigKinematics
-from hw.spec import SIDES, RigSpec
 from hw.transforms import apply_T, invert_T
-
-
-def clamp_joint(spec: RigSpec, joint: str, value: float) -> float:
-    """`value` (rad or mm) clipped to the joint's limits."""
-    lo, hi = spec.joint_limits_rad(joint)
-    return min(max(float(value), lo), hi)
-
-
-def eye_targets(
-    kin: RigKinematics, point_robot: np.ndarray, neck_pan_rad: float = 0.0
-) -> dict[str, float]:
-    """Pan and tilt joint targets (rad, clamped to the limits) that put a robot-frame
-    point (m) on both eyes' optical axes with the neck at `neck_pan_rad`."""
-    out: dict[str, float] = {}
-    for side in SIDES:
-        pan, tilt = kin.look_at(np.asarray(point_robot, float), side, neck_pan_rad)
-        out[f"{side}_pan_rad"] = clamp_joint(kin.spec, f"{side}_pan_rad", pan)
-        out[f"{side}_tilt_rad"] = clamp_joint(kin.spec, f"{side}_tilt_rad", tilt)
-    return out
 
 
 def command_checked(rig: Rig, targets: dict[str, float]) -> None:

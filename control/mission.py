@@ -32,9 +32,7 @@ import numpy as np
 
 from control.aiming import (
     azimuth_from_body,
-    clamp_joint,
     command_checked,
-    eye_targets,
     predict_pose,
     robot_to_world,
     turn_body,
@@ -315,7 +313,7 @@ class Mission:
                 rate, d = turn_body(self.rig, rest, cfg.turn_rate_rad_s)
                 yaw_rate = rate if attempt == 0 else yaw_rate
                 gamma, dt = gamma + rest, dt + d
-            joints = eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
+            joints = self.kin.aim_targets(world_to_robot(self.rig.pose(), tgt.position_world))
             command_checked(self.rig, joints)
             self._settle()
             frames, _, st = self._look()
@@ -389,9 +387,9 @@ class Mission:
                 nxt = ceiling = prev  # lost on the way in: back out one step, stop there
             else:
                 break
-            targets = eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
+            targets = self.kin.aim_targets(world_to_robot(self.rig.pose(), tgt.position_world))
             for s in SIDES:
-                targets[f"{s}_focal_mm"] = clamp_joint(self.spec, f"{s}_focal_mm", nxt)
+                targets[f"{s}_focal_mm"] = self.spec.clamp_joint(f"{s}_focal_mm", nxt)
             command_checked(self.rig, targets)
             self._settle()
             frames, dets, _ = self._look()
@@ -405,7 +403,7 @@ class Mission:
             )
         # final re-centre and a fresh look to start the trackers from
         command_checked(
-            self.rig, eye_targets(self.kin, world_to_robot(self.rig.pose(), tgt.position_world))
+            self.rig, self.kin.aim_targets(world_to_robot(self.rig.pose(), tgt.position_world))
         )
         self._settle()
         _, dets, _ = self._look()
@@ -487,7 +485,7 @@ class Mission:
             ahead = self.rig.now_s() + period - f0.stamp_s
             T_next = predict_pose(self.rig.pose(), drive[0], drive[1], period)
             p_next = world_to_robot(T_next, tgt.position_world + tgt.velocity_world * ahead)
-            command_checked(self.rig, eye_targets(self.kin, p_next))
+            command_checked(self.rig, self.kin.aim_targets(p_next))
             done += 1
             self.log.track.append(
                 TrackRecord(

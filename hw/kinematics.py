@@ -68,6 +68,25 @@ class RigKinematics:
     def T_world_cam(self, T_world_robot: np.ndarray, joints: JointState, side: str) -> np.ndarray:
         return T_world_robot @ self.T_robot_cam(joints, side)
 
+    def aim_targets(
+        self,
+        point_robot: np.ndarray,
+        neck_pan_rad: float = 0.0,
+        sides: tuple[str, ...] = SIDES,
+        offset_rad: tuple[float, float] = (0.0, 0.0),
+    ) -> dict[str, float]:
+        """Pan and tilt joint targets (rad, clamped to the limits) that put a robot-frame
+        point (m) on the optical axes of `sides` with the neck at `neck_pan_rad`, plus a
+        (pan, tilt) offset (rad)."""
+        out: dict[str, float] = {}
+        for side in sides:
+            pan, tilt = self.look_at(point_robot, side, neck_pan_rad)
+            out[f"{side}_pan_rad"] = self.spec.clamp_joint(f"{side}_pan_rad", pan + offset_rad[0])
+            out[f"{side}_tilt_rad"] = self.spec.clamp_joint(
+                f"{side}_tilt_rad", tilt + offset_rad[1]
+            )
+        return out
+
     def look_at(
         self, point_robot: np.ndarray, side: str, neck_pan_rad: float = 0.0
     ) -> tuple[float, float]:

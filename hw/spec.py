@@ -262,6 +262,11 @@ class RigSpec:
         r = self.limits[key]
         return math.radians(r.min), math.radians(r.max)
 
+    def clamp_joint(self, joint: str, value: float) -> float:
+        """`value` (rad, or mm for a zoom) clipped to the joint's limits."""
+        lo, hi = self.joint_limits_rad(joint)
+        return min(max(float(value), lo), hi)
+
     def joint_speed_accel(self, joint: str) -> tuple[float, float]:
         """(max speed, max acceleration) of a joint name from `hw.interface.JOINTS`: rad/s
         and rad/s^2, or mm/s and mm/s^2 for a zoom. The zoom motor ramps up and down in

@@ -40,17 +40,9 @@ def aim_eyes(
     limits. Optionally set both zooms; wait until settled. Returns the commanded targets."""
     p_robot = apply_T(invert_T(rig.pose()), np.asarray(point_world, float))
     neck = rig.state().positions.neck_pan_rad
-    targets: dict[str, float] = {}
-    for side in sides:
-        pan, tilt = rig.kinematics.look_at(p_robot, side, neck)
-        for joint, value in (
-            (f"{side}_pan_rad", pan + offset_rad[0]),
-            (f"{side}_tilt_rad", tilt + offset_rad[1]),
-        ):
-            lo, hi = rig.spec.joint_limits_rad(joint)
-            targets[joint] = min(max(value, lo), hi)
-        if focal_mm is not None:
-            targets[f"{side}_focal_mm"] = focal_mm
+    targets = rig.kinematics.aim_targets(p_robot, neck, sides, offset_rad)
+    for side in sides if focal_mm is not None else ():
+        targets[f"{side}_focal_mm"] = focal_mm
     check_joint_limits(rig.spec, targets)
     rig.command(targets)
     if settle:

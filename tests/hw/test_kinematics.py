@@ -129,3 +129,16 @@ def test_look_at_puts_the_point_on_the_optical_axis(offset):
         T = kin.T_robot_cam(j, side)
         uv = intr.project(((p - T[:3, 3]) @ T[:3, :3])[None])[0]
         np.testing.assert_allclose(uv, [intr.cx, intr.cy], atol=1e-6)
+
+
+def test_aim_targets_clamps_to_the_limits_and_adds_the_offset():
+    kin = RigKinematics(RigSpec())
+    p = np.array([5.0, 0.5, 0.2])
+    t = kin.aim_targets(p, offset_rad=(0.01, -0.02))
+    for side in ("left", "right"):
+        pan, tilt = kin.look_at(p, side)
+        assert t[f"{side}_pan_rad"] == pytest.approx(pan + 0.01)
+        assert t[f"{side}_tilt_rad"] == pytest.approx(tilt - 0.02)
+    behind_right = kin.aim_targets(np.array([-0.5, -5.0, 0.5]), sides=("right",))
+    assert set(behind_right) == {"right_pan_rad", "right_tilt_rad"}
+    assert behind_right["right_pan_rad"] == pytest.approx(math.radians(90))  # clamped
