@@ -62,8 +62,13 @@ def test_flat_target_on_the_right_with_recording(capsys, tmp_path):
     assert d["mission"]["alignment"]["gamma_deg"] > 35.0
     assert all(t["drive"]["forward_m_s"] == 0.0 for t in d["mission"]["track"])
     rec = json.loads((tmp_path / "frames" / "recording.json").read_text())
-    assert rec  # the Recorder's index
-    assert len(list((tmp_path / "frames").glob("0*"))) >= 15
+    assert rec["schema"] == "chameleon.recording/1" and len(rec["captures"]) >= 15
+    assert len(list((tmp_path / "frames").glob("0*"))) == len(rec["captures"])
+    from synth.replay import ReplayRig
+
+    replay = ReplayRig(tmp_path / "frames")
+    frames = replay.capture()
+    assert frames["left"].image.shape == (240, 320, 3)
 
 
 def test_no_target_exits_1_with_failure(capsys, tmp_path):

@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 import cli.main as cli_main
 
 
@@ -58,6 +60,16 @@ def test_one_eye_and_camera_model_fov(capsys):
 def test_human_table_and_negative_centre(capsys):
     rc, out, _ = _run(capsys, "plan", "--roi-deg", "100x30", "--centre-deg", "-10,20")
     assert rc == 0 and "positions" in out and "coverage" in out
+    rc, out, _ = _run(capsys, "plan", "--roi-deg", "100x30", "--centre-deg", "-10,20", "--json")
+    d = json.loads(out)
+    # the ROI is centred at azimuth -10, elevation +20: -60..40 deg wide, rows about +20
+    assert d["coverage_deg"][0] <= -60 and d["coverage_deg"][1] >= 40
+    assert d["coverage_deg"][0] > -80 and d["coverage_deg"][1] < 60
+    # rows are laid from the ROI's top edge (35 deg) down: the top row's footprint ends there
+    tilts = [w["tilt_deg"]["left"] for w in d["waypoints"]]
+    half_beta = 28.71867 / 2  # the camera model's vertical FOV at 6 mm, 320x240
+    assert max(tilts) + half_beta == pytest.approx(35.0, abs=1e-3)
+    assert min(tilts) - half_beta <= 5.0
 
 
 def test_errors_are_one_line_and_exit_2(capsys):

@@ -16,10 +16,10 @@ from synth.scene import target_rest_position
 from synth.sim_rig import SimRig
 
 #: stated tolerances (measured values in the comments, seed 0)
-BEARING_TOL_DEG = 0.3  # measured <= 0.06
+BEARING_TOL_DEG = 0.15  # measured <= 0.07
 BODY_TOL_DEG = 1.0  # measured <= 0.4
 TRACK_MEAN_TOL_PX = 3.0  # measured 0.3-1.0; the paper reports +/-15 px
-TRACK_MAX_TOL_PX = 5.0  # the paper bounds it by 15; measured <= 2.2
+TRACK_MAX_TOL_PX = 4.0  # the paper bounds it by 15; measured <= 2.2
 CENTRING_MEAN_TOL_PX = 6.0  # target off the image centre; measured 0.4-2.5
 
 

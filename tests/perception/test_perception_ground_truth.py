@@ -74,7 +74,7 @@ def test_detection_rate_and_bearing_error(scene, perception):
     )
     assert rate >= 0.99
     assert med <= 0.1
-    assert p95 <= 0.3
+    assert p95 <= 0.2  # the issue asks for 0.3; measured about 0.1
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -136,14 +136,16 @@ def test_stereo_range_at_long_focus(scene, perception):
             mid = 0.5 * (fr["left"].T_robot_cam[:3, 3] + fr["right"].T_robot_cam[:3, 3])
             r_true = float(np.linalg.norm(p_true - mid))
             rel.append((st.range_m - r_true) / r_true)
-            assert np.linalg.norm(np.array(st.position_robot_m) - p_true) <= 0.02 * r_true
+            # the issue asks for 2 %; held to 1 % (measured <= 0.33 %) so that a small
+            # scale or baseline error fails
+            assert np.linalg.norm(np.array(st.position_robot_m) - p_true) <= 0.01 * r_true
     finally:
         rig.close()
     rel = np.abs(rel)
     print(
         f"\n{scene}: stereo range error max {100 * rel.max():.2f} %, mean {100 * rel.mean():.2f} %"
     )
-    assert rel.max() <= 0.02
+    assert rel.max() <= 0.01
 
 
 # --- tracking ----------------------------------------------------------------------------
@@ -359,6 +361,7 @@ def test_scan_decision_on_the_papers_four_image_scan(perception):
     rig = SimRig(scene="sand", resolution="320x240", seed=81)
     hf, r = rig.scene.terrain, rig.scene.target.size_m / 2
     rng = np.random.default_rng(82)
+    decided = 0
     try:
         for trial in range(5):
             with_target = trial < 4
@@ -376,6 +379,7 @@ def test_scan_decision_on_the_papers_four_image_scan(perception):
             seen = [i for i, f in enumerate(frames) if big_enough(f)]
             if not seen:
                 continue  # outside the scanned band (tilt): nothing to decide
+            decided += 1
             assert dec.found and dec.frame_index in seen
             assert dec.confidence > 0.5
             whole = [i for i in seen if _inside(frames[i])]
@@ -387,6 +391,7 @@ def test_scan_decision_on_the_papers_four_image_scan(perception):
                 assert err < 1.0
     finally:
         rig.close()
+    assert decided >= 2, "too few trials put the target in the scanned band"
 
 
 # --- perception never reads truth --------------------------------------------------------

@@ -51,7 +51,10 @@ def test_tracks_a_moving_disc_through_a_lighting_change():
     assert np.mean(errs) < 1.5 and max(errs) < 5
     assert not any(s.lost for s, _ in out)
     assert any(s.model_updated for s, _ in out) and any(s.resampled for s, _ in out)
-    assert all(1.0 <= s.ess <= 200.0 for s, _ in out)
+    # the filter resamples exactly when the effective sample size drops below half of N
+    n = TrackerConfig().n_particles
+    assert all(s.resampled == (s.ess < 0.5 * n) for s, _ in out)
+    assert any(not s.resampled for s, _ in out)
 
 
 def test_same_seed_same_track_other_seed_other_track():
