@@ -5,9 +5,13 @@ Input is linear radiance (1.0 = a white Lambertian surface under the full sun), 
 of one *binned* output pixel: binning b x b sums b^2 native pixels, so the full well grows
 by b^2 and the read noise (digital binning, b^2 reads) by b.
 
-Noise comes from a seeded bank of standard normals drawn once; each frame takes a window
+Noise comes from a seeded bank of 4M standard normals drawn once; each frame takes a window
 at an offset drawn from the frame's generator. Frames are then deterministic for a seed
 and cost well under a millisecond at 320x240, where drawing fresh normals costs ~3 ms.
+The price: two frames whose windows overlap share that stretch of the noise, shifted (at
+320x240 a window is 5 % of the bank). Each pixel's noise is still independent of its
+neighbours', which is what per-frame perception sees; an algorithm that correlates the
+noise across frames should construct the model with a larger bank in mind.
 """
 
 from __future__ import annotations
