@@ -142,3 +142,28 @@ def test_aim_targets_clamps_to_the_limits_and_adds_the_offset():
     behind_right = kin.aim_targets(np.array([-0.5, -5.0, 0.5]), sides=("right",))
     assert set(behind_right) == {"right_pan_rad", "right_tilt_rad"}
     assert behind_right["right_pan_rad"] == pytest.approx(math.radians(90))  # clamped
+
+
+def test_chain_against_an_independent_trigonometric_model():
+    """Optical centre and axis written out by hand from the geometry (default spec: the
+    optical centre lies ahead of the tilt axis), not through the transform chain."""
+    g = SPEC.geometry
+    rng = np.random.default_rng(9)
+    for _ in range(100):
+        j = _random_state(rng)
+        for side, sign in (("left", 1.0), ("right", -1.0)):
+            neck, pan, tilt = j.neck_pan_rad, j.pan_rad(side), j.tilt_rad(side)
+            az = neck + pan  # right positive
+            # the head's pan axis: on the beam, which the neck turns about its axis
+            mount = np.array(g.neck_xyz_m) + sign * g.baseline_m / 2 * np.array(
+                [math.sin(neck), math.cos(neck), 0.0]
+            )
+            axis = np.array(
+                [math.cos(tilt) * math.cos(az), -math.cos(tilt) * math.sin(az), math.sin(tilt)]
+            )
+            centre = mount + [0.0, 0.0, g.tilt_axis_height_m] + g.optical_offset_m[0] * axis
+            T = KIN.T_robot_cam(j, side)
+            np.testing.assert_allclose(T[:3, 3], centre, atol=1e-12)
+            np.testing.assert_allclose(T[:3, 2], axis, atol=1e-12)  # optical z
+            # optical x (image right) stays horizontal: pan and tilt introduce no roll
+            assert abs(T[2, 0]) < 1e-12
