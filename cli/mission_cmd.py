@@ -177,8 +177,8 @@ def register(sub: argparse._SubParsersAction) -> None:
             "turn the body to the target, look with both eyes, zoom in, track with the "
             "colour particle filter) on the simulated rig, print the phase timeline and a "
             "summary, and write DIR/mission.json: the mission log (rig time) plus its "
-            "ground-truth evaluation. The target moves sideways at --target-speed-m-s "
-            "along the terrain."
+            "ground-truth evaluation. The target moves at --target-speed-m-s along "
+            "--target-heading-deg on the terrain."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )

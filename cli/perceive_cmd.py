@@ -6,7 +6,7 @@ and writes DIR/perception.json (schema chameleon.perception/1)::
 
     {"schema": "chameleon.perception/1", "model": ..., "cameras": {
         "left": {"detected": ., "center_px": [u, v], "bearing_deg": {"azimuth": .,
-                 "elevation": .}, "confidence": ., "bbox_px": [x0, y0, x1, y1],
+                 "elevation": .}, "confidence": ., "bbox_px": [x0, y0, x1, y1], "truncated": .,
                  "range_mono_m": ., "focus_rank": ., "foci_px": [[u, v, saliency], ...]},
         "right": {...}},
      "stereo": {"range_m": ., "position_robot_m": [x, y, z], "bearing_deg": {...}}}

@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--fov-deg",
         default=None,
-        help="camera FOV WIDTHxHEIGHT in degrees (default: from the camera model)",
+        help="camera FOV WIDTHxHEIGHT in degrees (none: from the camera model)",
     )
     p.add_argument("--overlap-deg", type=float, default=8.0, help="overlap of neighbours")
     p.add_argument("--mode", default="negative", choices=["negative", "synchronous"])
@@ -65,7 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="plan for this camera alone (the other unavailable or contaminated)",
     )
     p.add_argument(
-        "--focal-mm", type=float, default=None, help="focal length (default: the lens's shortest)"
+        "--focal-mm", type=float, default=None, help="focal length (none: the lens's shortest)"
     )
     p.add_argument("--resolution", default="320x240", help="sensor readout mode")
     p.add_argument("--centre-deg", default="0,0", help="ROI centre AZ,EL in degrees (robot frame)")
