@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 
 from hw.interface import Frame
+from hw.kinematics import bearing_to_point
 from hw.spec import RigSpec
 from perception.attention import Focus, winner_take_all
 from perception.bearing import (
@@ -230,8 +231,7 @@ class Perception:
         for fr in (left, right):
             if (P - fr.T_robot_cam[:3, 3]) @ fr.T_robot_cam[:3, 2] <= 0:
                 return None
-        az = math.atan2(-d[1], d[0])
-        el = math.atan2(d[2], math.hypot(d[0], d[1]))
+        az, el = bearing_to_point(P, mid)
         return StereoResult(
             position_robot_m=(float(P[0]), float(P[1]), float(P[2])),
             range_m=float(np.linalg.norm(d)),

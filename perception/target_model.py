@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from hw.atomic_io import write_text_atomic
+from perception.colour_bins import hue_saturation_bins
 
 SCHEMA = "chameleon.target_model/1"
 H_BINS = 30
@@ -39,13 +40,8 @@ DEFAULT_MODEL_PATH = Path(__file__).with_name("models") / "red_target.json"
 
 
 def colour_bins(rgb: np.ndarray) -> np.ndarray:
-    """HxW int32 bin index of every pixel of an HxWx3 uint8 RGB image."""
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    h = hsv[..., 0].astype(np.int32) * H_BINS // 180
-    s = hsv[..., 1].astype(np.int32) * S_BINS >> 8
-    idx = h * S_BINS + s
-    idx[hsv[..., 2] < V_MIN] = DARK_BIN
-    return idx
+    """HxW int32 bin index of every pixel of an HxWx3 uint8 RGB image (DARK_BIN: dark)."""
+    return hue_saturation_bins(rgb, H_BINS, S_BINS, V_MIN)
 
 
 @dataclass(frozen=True)

@@ -27,8 +27,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
+
+from perception.colour_bins import hue_saturation_bins
 
 H_BINS = 16
 S_BINS = 4
@@ -38,12 +39,7 @@ N_BINS = H_BINS * S_BINS + 1
 
 def tracker_bins(rgb: np.ndarray) -> np.ndarray:
     """HxW int32 histogram bin of every pixel (hue x saturation, plus one dark bin)."""
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    idx = (hsv[..., 0].astype(np.int32) * H_BINS // 180) * S_BINS + (
-        hsv[..., 1].astype(np.int32) * S_BINS >> 8
-    )
-    idx[hsv[..., 2] < V_MIN] = N_BINS - 1
-    return idx
+    return hue_saturation_bins(rgb, H_BINS, S_BINS, V_MIN)
 
 
 @dataclass(frozen=True)

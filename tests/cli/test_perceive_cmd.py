@@ -40,3 +40,13 @@ def test_learn_target_then_perceive_with_that_model(tmp_path):
     doc = json.loads((cap / "perception.json").read_text())
     assert doc["cameras"]["left"]["detected"] and doc["model"] == str(model)
     assert main(["perceive", str(cap), "--model", str(tmp_path / "none.json")]) == 2
+
+
+def test_packaged_model_is_what_learn_target_makes(tmp_path):
+    """The shipped model must be re-learned when scenes or renderer change: this fails
+    until `chameleon learn-target` is run and its output committed."""
+    from perception.target_model import DEFAULT_MODEL_PATH
+
+    out = tmp_path / "model.json"
+    assert main(["learn-target", "--out", str(out)]) == 0
+    assert out.read_bytes() == DEFAULT_MODEL_PATH.read_bytes()
