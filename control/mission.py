@@ -146,6 +146,13 @@ class MissionConfig:
                 raise ValueError(f"{name} must be >= 0, got {v:g}")
 
 
+def point_on_ray(frame: Frame, bearing, range_m: float) -> np.ndarray:
+    """Robot-frame point `range_m` (m) from `frame`'s optical centre along a bearing."""
+    return frame.T_robot_cam[:3, 3] + range_m * direction_of_bearing(
+        bearing.azimuth_rad, bearing.elevation_rad
+    )
+
+
 @dataclass
 class _Target:
     """The mission's belief: target position in the world (m) and its velocity (m/s)."""
@@ -277,9 +284,7 @@ class Mission:
         else:
             rng, src = self.cfg.default_range_m, "default"
         b = det.bearing
-        p_robot = frame.T_robot_cam[:3, 3] + rng * direction_of_bearing(
-            b.azimuth_rad, b.elevation_rad
-        )
+        p_robot = point_on_ray(frame, b, rng)
         self.log.detections.append(
             DetectionRecord(
                 camera=frame.camera,
@@ -342,24 +347,22 @@ class Mission:
         dets = {s: self.perception.detect(frames[s]) for s in SIDES}
         st = self.perception.stereo(frames["left"], dets["left"], frames["right"], dets["right"])
         if st is not None:
-            self._update_position(frames["left"].T_world_robot, np.asarray(st.position_robot_m))
+            self._update_position(frames, np.asarray(st.position_robot_m))
         else:
             seen = [s for s in SIDES if dets[s].detected]
             if seen:
                 s = max(seen, key=lambda c: (not dets[c].truncated, dets[c].confidence))
-                b, f = dets[s].bearing, frames[s]
-                p = f.T_robot_cam[:3, 3] + self._target.range_m * direction_of_bearing(
-                    b.azimuth_rad, b.elevation_rad
-                )
-                self._update_position(f.T_world_robot, p)
+                p = point_on_ray(frames[s], dets[s].bearing, self._target.range_m)
+                self._update_position(frames, p)
         self._last_det, self._last_frames = dets, frames
         return frames, dets, st
 
-    def _update_position(self, T_world_robot: np.ndarray, p_robot: np.ndarray) -> None:
-        """Replace the position belief by a measurement (robot frame at exposure)."""
+    def _update_position(self, frames: dict[str, Frame], p_robot: np.ndarray) -> None:
+        """Replace the position belief by a measurement (robot frame at exposure of
+        `frames`; the range is from the midpoint of the optical centres then)."""
         tgt = self._target
-        tgt.position_world = robot_to_world(T_world_robot, p_robot)
-        mid = 0.5 * sum(self.kin.T_robot_cam(self.rig.state().positions, s)[:3, 3] for s in SIDES)
+        tgt.position_world = robot_to_world(frames["left"].T_world_robot, p_robot)
+        mid = 0.5 * sum(frames[s].T_robot_cam[:3, 3] for s in SIDES)
         tgt.range_m = float(np.linalg.norm(p_robot - mid))
 
     # -- ZOOM -------------------------------------------------------------------------
@@ -460,10 +463,7 @@ class Mission:
             else:
                 p_meas = None
             if p_meas is None:  # one eye: along its ray at the last range
-                b = bearings[ok[0]]
-                p_meas = f0.T_robot_cam[:3, 3] + tgt.range_m * direction_of_bearing(
-                    b.azimuth_rad, b.elevation_rad
-                )
+                p_meas = point_on_ray(f0, bearings[ok[0]], tgt.range_m)
             z = robot_to_world(f0.T_world_robot, p_meas)
             dt = f0.stamp_s - t_prev
             t_prev = f0.stamp_s
