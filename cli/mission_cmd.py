@@ -18,43 +18,24 @@ import numpy as np
 from cli.main import CliError
 from cli.sim_options import add_sim_options, backend_options, check_in_world, load_sim_inputs
 from hw.atomic_io import write_text_atomic
-from hw.interface import Frame, FrameTruth, Rig, RigState, TruthRequest
+from hw.interface import Frame, FrameTruth, Rig, RigWrapper, TruthRequest
 from hw.spec import SIDES
 
 #: the paper's timeline (Sec. 6): scans at 11 and 15 s, alignment ~23 s, long focus ~40 s
 PAPER_TIMELINE_S = {"search_end": 15.0, "align_end": 23.0, "zoom_end": 40.0}
 
 
-class TruthTap(Rig):
+class TruthTap(RigWrapper):
     """A thin Rig wrapper: passes everything through; `capture` keeps each frame's truth
     in `truths[(camera, stamp_s)]` and, with `strip`, hands the caller frames without it."""
 
     def __init__(self, rig: Rig, strip: bool = True):
+        super().__init__(rig)
         self.rig = rig
-        self.spec = rig.spec
-        self.resolution = rig.resolution
         self.strip = strip
         self.truths: dict[tuple[str, float], FrameTruth] = {}
         #: image size (width, height) px of each tapped frame
         self.sizes: dict[tuple[str, float], tuple[int, int]] = {}
-
-    def now_s(self) -> float:
-        return self.rig.now_s()
-
-    def command(self, targets, speeds=None) -> None:
-        self.rig.command(targets, speeds)
-
-    def state(self) -> RigState:
-        return self.rig.state()
-
-    def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
-        self.rig.drive(forward_m_s, yaw_rate_rad_s)
-
-    def pose(self) -> np.ndarray:
-        return self.rig.pose()
-
-    def wait(self, duration_s: float) -> None:
-        self.rig.wait(duration_s)
 
     def capture(self, cameras=SIDES, truth: TruthRequest | None = None) -> dict[str, Frame]:
         frames = self.rig.capture(cameras, truth)
@@ -69,9 +50,6 @@ class TruthTap(Rig):
 
     def truth(self, camera: str, stamp_s: float) -> FrameTruth | None:
         return self.truths.get((camera, round(stamp_s, 9)))
-
-    def close(self) -> None:
-        self.rig.close()
 
 
 def _wrap(a: float) -> float:

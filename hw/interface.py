@@ -231,6 +231,42 @@ class Rig(ABC):
         """Release devices or renderers."""
 
 
+class RigWrapper(Rig):
+    """A rig that forwards everything to `inner`; subclasses override what they change
+    (a recorder its captures, a tap the truth it hands on)."""
+
+    def __init__(self, inner: Rig):
+        self.inner = inner
+        self.spec = inner.spec
+        self.resolution = inner.resolution
+
+    def now_s(self) -> float:
+        return self.inner.now_s()
+
+    def command(self, targets: dict[str, float], speeds: dict[str, float] | None = None) -> None:
+        self.inner.command(targets, speeds)
+
+    def state(self) -> RigState:
+        return self.inner.state()
+
+    def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
+        self.inner.drive(forward_m_s, yaw_rate_rad_s)
+
+    def pose(self) -> np.ndarray:
+        return self.inner.pose()
+
+    def capture(
+        self, cameras: tuple[str, ...] = SIDES, truth: TruthRequest | None = None
+    ) -> dict[str, Frame]:
+        return self.inner.capture(cameras, truth)
+
+    def wait(self, duration_s: float) -> None:
+        self.inner.wait(duration_s)
+
+    def close(self) -> None:
+        self.inner.close()
+
+
 def _side(side: str) -> str:
     if side not in SIDES:
         raise ValueError(f"camera must be one of {SIDES}, got {side!r}")

@@ -25,6 +25,7 @@ from hw.interface import (
     JointState,
     Rig,
     RigState,
+    RigWrapper,
     TruthRequest,
     check_joint_limits,
 )
@@ -38,13 +39,12 @@ class ReplayFinished(EOFError):
     """The recording has no more captures."""
 
 
-class Recorder(Rig):
+class Recorder(RigWrapper):
     """Wraps a rig and records every capture (and its rig state) under `out_dir`."""
 
     def __init__(self, rig: Rig, out_dir: str | Path, header: dict[str, Any] | None = None):
+        super().__init__(rig)
         self.rig = rig
-        self.spec = rig.spec
-        self.resolution = rig.resolution
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         if (self.out / "recording.json").exists():
@@ -53,24 +53,6 @@ class Recorder(Rig):
             )
         self.header = {"resolution": rig.resolution, "spec": rig.spec.name, **(header or {})}
         self.captures: list[str] = []
-
-    def now_s(self) -> float:
-        return self.rig.now_s()
-
-    def command(self, targets, speeds=None) -> None:
-        self.rig.command(targets, speeds)
-
-    def state(self) -> RigState:
-        return self.rig.state()
-
-    def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
-        self.rig.drive(forward_m_s, yaw_rate_rad_s)
-
-    def pose(self) -> np.ndarray:
-        return self.rig.pose()
-
-    def wait(self, duration_s: float) -> None:
-        self.rig.wait(duration_s)
 
     def capture(self, cameras=SIDES, truth: TruthRequest | None = None) -> dict[str, Frame]:
         frames = self.rig.capture(cameras, truth)
@@ -83,9 +65,6 @@ class Recorder(Rig):
     def _write_index(self) -> None:
         doc = {"schema": RECORDING_SCHEMA, **self.header, "captures": self.captures}
         write_text_atomic(self.out / "recording.json", json.dumps(doc, indent=1) + "\n")
-
-    def close(self) -> None:
-        self.rig.close()
 
 
 class ReplayRig(Rig):
