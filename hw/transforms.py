@@ -93,3 +93,15 @@ def pan_tilt_rotation(pan_rad: float, tilt_rad: float) -> np.ndarray:
     +z, which is rot_y(-tilt).
     """
     return rot_z(-pan_rad) @ rot_y(-tilt_rad)
+
+
+def frame_with_z(z_axis: np.ndarray) -> np.ndarray:
+    """A right-handed 3x3 rotation whose third column (local +z) is `z_axis` (normalised);
+    x is horizontal unless z is near vertical. For lights and cameras that look along an
+    axis."""
+    z = np.asarray(z_axis, float)
+    z = z / np.linalg.norm(z)
+    helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)

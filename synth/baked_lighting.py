@@ -91,7 +91,8 @@ def heightfield_sun_visibility(
     return visible
 
 
-def _perpendicular_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def perpendicular_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (u, v) with (s, u, v) orthonormal, for a unit vector `s`."""
     a = np.array([1.0, 0.0, 0.0]) if abs(s[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(s, a)
     u /= np.linalg.norm(u)
@@ -108,7 +109,7 @@ class CasterShadows:
 
     def __init__(self, sun_dir: np.ndarray, casters: list[Caster], chunk_elems: int = 2_000_000):
         self.s = np.asarray(sun_dir, float)
-        self.u, self.v = _perpendicular_basis(self.s)
+        self.u, self.v = perpendicular_basis(self.s)
         self.chunk_elems = chunk_elems
         basis = np.stack([self.u, self.v], axis=1)  # 3x2
         n = len(casters)

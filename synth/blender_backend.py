@@ -36,6 +36,7 @@ import numpy as np
 
 from hw.optics import Intrinsics
 from hw.spec import RigSpec
+from hw.transforms import frame_with_z, make_T
 from synth.backend import Backend, RenderOutput, RenderView
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart
 from synth.exr import read_exr
@@ -465,15 +466,7 @@ def _claim_session(backend: BlenderBackend) -> None:
 
 def _frame_with_z(z_axis: np.ndarray) -> np.ndarray:
     """4x4 rotation whose local +z is `z_axis` (unit): a sun's light travels along -z."""
-    z = np.asarray(z_axis, float)
-    z = z / np.linalg.norm(z)
-    helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2] = x, y, z
-    return T
+    return make_T(frame_with_z(z_axis))
 
 
 def _mesh_object(bpy, part: MeshPart, material):

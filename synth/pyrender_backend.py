@@ -48,8 +48,15 @@ import numpy as np  # noqa: E402
 import pyrender  # noqa: E402
 from OpenGL import GL  # noqa: E402
 
+from hw.transforms import frame_with_z, make_T  # noqa: E402
 from synth.backend import Backend, RenderOutput, RenderView  # noqa: E402
-from synth.baked_lighting import Caster, SunOcclusion, lambert_radiance, unit_sun  # noqa: E402
+from synth.baked_lighting import (  # noqa: E402
+    Caster,
+    SunOcclusion,
+    lambert_radiance,
+    perpendicular_basis,
+    unit_sun,
+)
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart  # noqa: E402
 from synth.gl_conventions import T_world_glcam, gl_principal_point  # noqa: E402
 
@@ -416,10 +423,7 @@ class PyrenderBackend(Backend):
         c = T_world_target[:3, 3]
         r = self.scene.target.bounding_radius_m
         s = self._sun_dir
-        a = np.array([1.0, 0.0, 0.0]) if abs(s[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        u = np.cross(s, a)
-        u /= np.linalg.norm(u)
-        v = np.cross(s, u)
+        u, v = perpendicular_basis(s)
         pts = [c + 1.02 * r * s] + [c + 0.3 * r * s + 0.7 * r * d for d in (u, -u, v, -v)]
         frac = float(np.mean(self._occlusion.visible(np.array(pts))))
         return int(round(frac * (TARGET_SHADOW_LEVELS - 1)))
@@ -493,11 +497,4 @@ class PyrenderBackend(Backend):
 
 def _pose_looking_along(direction: np.ndarray) -> np.ndarray:
     """A pose whose -z axis points along `direction` (pyrender lights shine along -z)."""
-    z = -np.asarray(direction, float)
-    z /= np.linalg.norm(z)
-    a = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(a, z)
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, np.cross(z, x), z], axis=1)
-    return T
+    return make_T(frame_with_z(-np.asarray(direction, float)))
