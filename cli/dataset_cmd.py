@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
-from cli.sim_options import add_sim_options, backend_options, load_sim_inputs
+from cli.sim_options import add_sim_options, load_sim_inputs, make_sim_rig, parse_numbers
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -50,12 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _two(text: str, flag: str, lo: float, ordered: bool) -> tuple[float, float]:
-    try:
-        a, b = (float(v) for v in text.split(","))
-    except ValueError:
-        raise CliError(f"{flag} takes two comma-separated numbers, got {text!r}") from None
-    ok = math.isfinite(a) and math.isfinite(b) and a >= lo and b >= lo
-    if not ok or (ordered and a > b):
+    a, b = parse_numbers(text, flag, (2,))
+    if a < lo or b < lo or (ordered and a > b):
         order = " and the first <= the second" if ordered else ""
         raise CliError(f"{flag} needs numbers >= {lo:g}{order}, got {text!r}")
     return a, b
@@ -65,7 +61,6 @@ def run(args: argparse.Namespace) -> int:
     from hw.interface import JointLimitError, TruthRequest, check_joint_limits
     from hw.optics import intrinsics_for
     from synth.replay import Recorder
-    from synth.sim_rig import SimRig
     from synth.views import aim_eyes, ground_point_ahead
 
     if args.views < 1:
@@ -86,14 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and any(out.iterdir()):
         raise CliError(f"{out} is not empty; give a new or empty --out directory")
 
-    rig = SimRig(
-        resolution=args.resolution,
-        seed=args.seed,
-        backend=args.backend,
-        spec=spec,
-        compiled=compiled,
-        backend_options=backend_options(args),
-    )
+    rig = make_sim_rig(args, spec, compiled)
     header = {
         "scene": compiled.name,
         "backend": args.backend,

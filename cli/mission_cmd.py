@@ -16,7 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from cli.main import CliError
-from cli.sim_options import add_sim_options, backend_options, check_in_world, load_sim_inputs
+from cli.sim_options import (
+    add_sim_options,
+    check_in_world,
+    load_sim_inputs,
+    make_sim_rig,
+    parse_numbers,
+)
 from hw.atomic_io import write_text_atomic
 from hw.interface import Frame, FrameTruth, Rig, RigWrapper, TruthRequest
 from hw.spec import SIDES
@@ -120,16 +126,6 @@ def evaluate(log, tap: TruthTap) -> dict:
     return out
 
 
-def _xyz(text: str, flag: str) -> tuple[float, float, float]:
-    try:
-        v = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise CliError(f"{flag} takes X,Y,Z metres, got {text!r}") from None
-    if len(v) != 3 or not all(math.isfinite(x) for x in v):
-        raise CliError(f"{flag} takes three finite numbers X,Y,Z (metres), got {text!r}")
-    return (v[0], v[1], v[2])
-
-
 def _roi(text: str) -> tuple[float, float]:
     """'WIDTH' or 'WIDTHxHEIGHT' degrees (height default 24)."""
     parts = text.lower().split("x")
@@ -195,7 +191,6 @@ def run(args: argparse.Namespace) -> int:
     from control.mission import Mission, MissionConfig
     from control.search_planner import PlanError
     from synth.scene import target_rest_position
-    from synth.sim_rig import SimRig
 
     if args.frames < 1:
         raise CliError(f"--frames must be >= 1, got {args.frames}")
@@ -205,19 +200,16 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.record and (out / "frames").exists() and any((out / "frames").iterdir()):
         raise CliError(f"{out / 'frames'} is not empty; choose another --out")
-    xyz = None if args.target_xyz is None else _xyz(args.target_xyz, "--target-xyz")
+    xyz = (
+        None
+        if args.target_xyz is None
+        else tuple(parse_numbers(args.target_xyz, "--target-xyz", (3,), "X,Y,Z (metres)"))
+    )
     if xyz is not None:
         check_in_world(xyz[:2], "--target-xyz")
     t_wall = time.perf_counter()
     spec, compiled = load_sim_inputs(args)
-    sim = SimRig(
-        resolution=args.resolution,
-        seed=args.seed,
-        backend=args.backend,
-        spec=spec,
-        compiled=compiled,
-        backend_options=backend_options(args),
-    )
+    sim = make_sim_rig(args, spec, compiled)
     start = np.asarray(sim.scene.target.position_world_m if xyz is None else xyz, float)
     h = math.radians(args.target_heading_deg)
     vel = args.target_speed_m_s * np.array([math.cos(h), math.sin(h)])

@@ -8,6 +8,7 @@ import math
 import re
 
 from cli.main import CliError
+from cli.sim_options import parse_numbers
 
 _SIZE = re.compile(r"^\s*([0-9.eE+-]+)\s*[xX]\s*([0-9.eE+-]+)\s*$")
 
@@ -22,16 +23,6 @@ def parse_size_deg(text: str, flag: str) -> tuple[float, float]:
     if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
         raise CliError(f"{flag} sizes must be positive finite degrees, got {text!r}")
     return w, h
-
-
-def _pair(text: str, flag: str) -> tuple[float, float]:
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise CliError(f"{flag} takes AZ,EL in degrees, e.g. 0,30; got {text!r}") from None
-    if len(vals) != 2 or not all(math.isfinite(v) for v in vals):
-        raise CliError(f"{flag} takes two finite numbers AZ,EL; got {text!r}")
-    return vals[0], vals[1]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -89,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
 
     roi = parse_size_deg(args.roi_deg, "--roi-deg")
     fov = None if args.fov_deg is None else parse_size_deg(args.fov_deg, "--fov-deg")
-    az, el = _pair(args.centre_deg, "--centre-deg")
+    az, el = parse_numbers(args.centre_deg, "--centre-deg", (2,), "AZ,EL (deg)")
     if not math.isfinite(args.overlap_deg) or args.overlap_deg < 0:
         raise CliError(f"--overlap-deg must be a finite number >= 0, got {args.overlap_deg}")
     if args.capture_s is not None and not (math.isfinite(args.capture_s) and args.capture_s >= 0):

@@ -7,23 +7,18 @@ import math
 from pathlib import Path
 
 from cli.main import CliError
-from cli.sim_options import add_sim_options, backend_options, check_in_world, load_sim_inputs
-
-
-def _floats(text: str, n: tuple[int, ...], flag: str) -> list[float]:
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise CliError(f"{flag} takes comma-separated numbers, got {text!r}") from None
-    if len(vals) not in n or not all(math.isfinite(v) for v in vals):
-        raise CliError(
-            f"{flag} takes {' or '.join(map(str, n))} finite comma-separated numbers, got {text!r}"
-        )
-    return vals
+from cli.sim_options import (
+    add_sim_options,
+    check_in_world,
+    load_sim_inputs,
+    make_sim_rig,
+    parse_numbers,
+)
 
 
 def _pair(text: str, flag: str) -> tuple[float, float]:
-    v = _floats(text, (1, 2), flag)
+    """One value for both eyes, or LEFT,RIGHT."""
+    v = parse_numbers(text, flag, (1, 2), "(one for both eyes, or LEFT,RIGHT)")
     return (v[0], v[-1])
 
 
@@ -65,10 +60,10 @@ def run(args: argparse.Namespace) -> int:
 
     spec, compiled = load_sim_inputs(args)
     fl, fr = _pair(args.focal_mm, "--focal-mm")
-    neck = _floats(args.neck_deg, (1,), "--neck-deg")[0]
+    neck = parse_numbers(args.neck_deg, "--neck-deg", (1,))[0]
     pl, pr = _pair(args.pan_deg, "--pan-deg")
     tl, tr = _pair(args.tilt_deg, "--tilt-deg")
-    rx, ry, ryaw = _floats(args.robot_pose, (3,), "--robot-pose")
+    rx, ry, ryaw = parse_numbers(args.robot_pose, "--robot-pose", (3,), "X,Y (m),YAW (deg)")
     r = math.radians
     joints = JointState(r(neck), r(pl), r(tl), r(pr), r(tr), fl, fr)
     try:
@@ -77,22 +72,17 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{exc} (see --rig to change the rig's limits)") from None
     check_in_world((rx, ry), "--robot-pose")
     if args.target_xyz is not None:
-        txyz = tuple(_floats(args.target_xyz, (3,), "--target-xyz"))
+        txyz = tuple(parse_numbers(args.target_xyz, "--target-xyz", (3,), "X,Y,Z (m)"))
         check_in_world(txyz[:2], "--target-xyz")
         compiled = compiled.with_target_at(txyz)
 
-    from synth.sim_rig import SimRig
-
-    rig = SimRig(
-        resolution=args.resolution,
-        seed=args.seed,
-        backend=args.backend,
-        spec=spec,
+    rig = make_sim_rig(
+        args,
+        spec,
+        compiled,
         start_pose=(rx, ry, r(ryaw)),
         joints=joints,
         sensor_noise=not args.no_noise,
-        compiled=compiled,
-        backend_options=backend_options(args),
     )
     try:
         frames = rig.capture(truth=TruthRequest(target=True, mask=True, depth=True))

@@ -1,9 +1,11 @@
 """Options every simulating command shares (--scene, --backend, --preset, --resolution,
---seed, --rig), and turning them into a rig spec and a compiled scene with clear errors."""
+--seed, --rig), turning them into a rig spec, a compiled scene and a simulated rig with
+clear errors, and the parsing of comma-separated numbers all commands use."""
 
 from __future__ import annotations
 
 import argparse
+import math
 
 from cli.main import CliError
 
@@ -27,6 +29,38 @@ def add_sim_options(
     p.add_argument("--resolution", default=resolution, help="sensor readout mode")
     p.add_argument("--seed", type=seed_type, default=0, help="scene layout and sensor noise seed")
     p.add_argument("--rig", default=None, help="TOML file overriding the rig spec")
+
+
+_COUNT_WORDS = {1: "one", 2: "two", 3: "three", 4: "four"}
+
+
+def parse_numbers(text: str, flag: str, counts: tuple[int, ...], what: str = "") -> list[float]:
+    """'1,-2.5' -> [1.0, -2.5]: finite numbers, as many as one of `counts`; else a
+    CliError naming the flag, what it takes (`what`, e.g. "X,Y,Z metres") and the value."""
+    words = " or ".join(_COUNT_WORDS.get(n, str(n)) for n in counts)
+    takes = f"{flag} takes {words} finite comma-separated numbers" + (f" {what}" if what else "")
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise CliError(f"{takes}, got {text!r}") from None
+    if len(vals) not in counts or not all(math.isfinite(v) for v in vals):
+        raise CliError(f"{takes}, got {text!r}")
+    return vals
+
+
+def make_sim_rig(args: argparse.Namespace, spec, compiled, **options):
+    """The simulated rig the shared options describe (`options` go to SimRig as well)."""
+    from synth.sim_rig import SimRig
+
+    return SimRig(
+        resolution=args.resolution,
+        seed=args.seed,
+        backend=args.backend,
+        spec=spec,
+        compiled=compiled,
+        backend_options=backend_options(args),
+        **options,
+    )
 
 
 #: how far from the world origin positions may lie (m): the ground's far skirt
