@@ -22,6 +22,7 @@ from cli.sim_options import (
     load_sim_inputs,
     make_sim_rig,
     parse_numbers,
+    parse_size_deg,
 )
 from hw.atomic_io import write_text_atomic
 from hw.interface import Frame, FrameTruth, Rig, RigWrapper, TruthRequest
@@ -127,14 +128,9 @@ def evaluate(log, tap: TruthTap) -> dict:
 
 
 def _roi(text: str) -> tuple[float, float]:
-    """'WIDTH' or 'WIDTHxHEIGHT' degrees (height default 24)."""
-    parts = text.lower().split("x")
-    try:
-        vals = [float(v) for v in parts]
-    except ValueError:
-        raise CliError(f"--roi-deg takes WIDTH or WIDTHxHEIGHT degrees, got {text!r}") from None
-    w, h = (vals[0], 24.0) if len(vals) == 1 else (vals + [math.nan])[:2]
-    if len(vals) > 2 or not (10.0 <= w <= 300.0 and 1.0 <= h <= 100.0):
+    """'WIDTH' or 'WIDTHxHEIGHT' degrees (height default 24), within what a scan can do."""
+    w, h = parse_size_deg(text, "--roi-deg", default_height=24.0)
+    if not (10.0 <= w <= 300.0 and 1.0 <= h <= 100.0):
         raise CliError(
             f"--roi-deg must be WIDTHxHEIGHT with the width in 10..300 and the height in "
             f"1..100 deg, got {text!r}"

@@ -5,24 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 
 from cli.main import CliError
-from cli.sim_options import parse_numbers
-
-_SIZE = re.compile(r"^\s*([0-9.eE+-]+)\s*[xX]\s*([0-9.eE+-]+)\s*$")
-
-
-def parse_size_deg(text: str, flag: str) -> tuple[float, float]:
-    """'160x36' -> (160.0, 36.0) degrees; a clear error otherwise."""
-    m = _SIZE.match(text or "")
-    try:
-        w, h = float(m.group(1)), float(m.group(2))  # type: ignore[union-attr]
-    except (AttributeError, ValueError):
-        raise CliError(f"{flag} takes WIDTHxHEIGHT in degrees, e.g. 160x36; got {text!r}") from None
-    if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
-        raise CliError(f"{flag} sizes must be positive finite degrees, got {text!r}")
-    return w, h
+from cli.sim_options import parse_numbers, parse_size_deg
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 from cli.main import CliError
 
@@ -46,6 +47,28 @@ def parse_numbers(text: str, flag: str, counts: tuple[int, ...], what: str = "")
     if len(vals) not in counts or not all(math.isfinite(v) for v in vals):
         raise CliError(f"{takes}, got {text!r}")
     return vals
+
+
+_SIZE = re.compile(r"^\s*([0-9.eE+-]+)\s*(?:[xX]\s*([0-9.eE+-]+))?\s*$")
+
+
+def parse_size_deg(
+    text: str, flag: str, default_height: float | None = None
+) -> tuple[float, float]:
+    """'160x36' -> (160.0, 36.0) degrees; with `default_height`, a bare '160' is allowed
+    too. A clear error otherwise."""
+    m = _SIZE.match(text or "")
+    try:
+        w = float(m.group(1))  # type: ignore[union-attr]
+        h = float(m.group(2)) if m.group(2) is not None else default_height  # type: ignore
+        if h is None:
+            raise ValueError
+    except (AttributeError, ValueError):
+        form = "WIDTHxHEIGHT" if default_height is None else "WIDTH or WIDTHxHEIGHT"
+        raise CliError(f"{flag} takes {form} in degrees, e.g. 160x36; got {text!r}") from None
+    if not (math.isfinite(w) and math.isfinite(h) and w > 0 and h > 0):
+        raise CliError(f"{flag} sizes must be positive finite degrees, got {text!r}")
+    return w, float(h)
 
 
 def make_sim_rig(args: argparse.Namespace, spec, compiled, **options):
