@@ -7,11 +7,13 @@
 - `stereo_point`: both eyes' (u, v) -> the 3-D point in the robot frame by linear
   triangulation (`cv2.triangulatePoints`, float64) with each camera's projection matrix
   ``K [R | t]`` of ``T_cam_robot``.
-- `ground_point`: one eye only: the target rests on the ground, taken as the *level* plane
-  (normal along gravity, which the body's attitude gives in robot axes) through the wheels'
-  contact, one wheel radius below the axle; its centre is one radius above that plane. The
-  radius follows from the angle the target subtends, the centre from the ray through its
-  image centre.
+- `size_range`: one eye only, a target of known size: a ball of diameter D seen under the
+  half-angle a has its centre D / (2 sin a) from the optical centre.
+- `ground_point`: one eye only, size unknown: the target rests on the ground, taken as the
+  *level* plane (normal along gravity, which the body's attitude gives in robot axes)
+  through the wheels' contact, one wheel radius below the axle; its centre is one radius
+  above that plane. The radius follows from the angle the target subtends, the centre
+  from the ray through its image centre.
 """
 
 from __future__ import annotations
@@ -88,6 +90,15 @@ def angular_radius(
     pts = undistort_px(np.array([[u - width_px / 2, v], [u + width_px / 2, v]]), intr)
     r = intr.rays(pts)
     return 0.5 * float(np.arccos(np.clip(r[0] @ r[1], -1.0, 1.0)))
+
+
+def size_range(radius_rad: float, diameter_m: float) -> float | None:
+    """Distance (m) from the optical centre to the centre of a ball of `diameter_m` whose
+    outline is seen under the half-angle `radius_rad` (its tangent rays: R = D sin a).
+    None for a half-angle outside (0, pi/2)."""
+    if not 0.0 < radius_rad < 0.5 * math.pi:
+        return None
+    return 0.5 * diameter_m / math.sin(radius_rad)
 
 
 def up_in_robot(T_world_robot: np.ndarray) -> np.ndarray:

@@ -14,10 +14,13 @@ Search frame (the paper's recognition stage):
    for a round target cut along one side (a ripple, a rock or the image border hides
    part of it) the centre is that of the disc its uncut extent implies;
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
-   from the ground under the target: it rests on the level plane (gravity's normal, from
-   the roll and pitch of `frame.T_world_robot`) through the wheels' contact, one wheel
-   radius below the robot frame; its apparent width gives its radius. No map: the pose's
-   position and yaw are not used.
+   (`range_source` says which): where the model knows the target's diameter, from the
+   angle its apparent width subtends (``"known size"``: D / (2 sin a), the width corrected
+   by the model's learned `width_bias_px`); else from the ground under the target
+   (``"ground plane"``): it rests on the level plane (gravity's normal, from the roll and
+   pitch of `frame.T_world_robot`) through the wheels' contact, one wheel radius below
+   the robot frame; its apparent width gives its radius. No map: the pose's position and
+   yaw are not used.
 
 Stereo: both eyes' detections triangulate to a robot-frame point and a range from the
 midpoint of the two optical centres. Tracking: a colour particle filter per camera,
@@ -46,6 +49,7 @@ from perception.bearing import (
     angular_radius,
     ground_point,
     pixel_bearing,
+    size_range,
     stereo_point,
     up_in_robot,
 )
@@ -70,6 +74,8 @@ class Detection:
     bbox_px: tuple[int, int, int, int] | None = None
     bearing: Bearing | None = None
     range_mono_m: float | None = None
+    #: what gave `range_mono_m`: "known size", "ground plane" (None: no range)
+    range_source: str | None = None
     #: the region touches the image border: part of the target may be outside the image
     truncated: bool = False
     #: rank of the attention focus that found the target (None: not found)
@@ -87,6 +93,7 @@ class Detection:
             "bbox_px": list(self.bbox_px) if found else None,
             "truncated": self.truncated,
             "range_mono_m": self.range_mono_m,
+            "range_source": self.range_source,
             "focus_rank": self.focus_rank,
             "foci_px": [[f.u, f.v, f.saliency] for f in self.foci],
         }
@@ -174,21 +181,7 @@ class Perception:
                 continue  # target-coloured pixels that no superpixel of the target holds
             center = self._centre(ref)
             bearing = pixel_bearing(center, frame.T_robot_cam, frame.intrinsics)
-            width = float(ref.bbox[2] - ref.bbox[0] + 1)
-            if self.model.round_target:  # a cut ball keeps its diameter along the cut
-                width = max(width, float(ref.bbox[3] - ref.bbox[1] + 1))
-            alpha = angular_radius(center, width, frame.T_robot_cam, frame.intrinsics)
-            gp = ground_point(
-                center,
-                alpha,
-                frame.T_robot_cam,
-                frame.intrinsics,
-                self.ground_z_m,
-                up_in_robot(frame.T_world_robot),
-            )
-            rng = None
-            if gp is not None:
-                rng = float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3]))
+            rng, src = self._mono_range(frame, center, ref.bbox)
             x0, y0, x1, y1 = ref.bbox
             h, w = rgb.shape[:2]
             return Detection(
@@ -200,10 +193,35 @@ class Perception:
                 bbox_px=ref.bbox,
                 bearing=bearing,
                 range_mono_m=rng,
+                range_source=src,
                 focus_rank=f.rank,
                 foci=tuple(foci),
             )
         return Detection(camera=frame.camera, detected=False, confidence=0.0, foci=tuple(foci))
+
+    def _mono_range(
+        self, frame: Frame, center: tuple[float, float], bbox: tuple[int, int, int, int]
+    ) -> tuple[float | None, str | None]:
+        """(range from the optical centre to the target's centre (m), its source) of one
+        eye's detection: from the target's known size where the model has it, else from
+        the level ground plane; (None, None) when neither gives one."""
+        width = apparent_width_px(bbox, self.model.round_target) + self.model.width_bias_px
+        alpha = angular_radius(center, max(width, 1.0), frame.T_robot_cam, frame.intrinsics)
+        if self.model.diameter_m is not None:
+            r = size_range(alpha, self.model.diameter_m)
+            if r is not None:
+                return r, "known size"
+        gp = ground_point(
+            center,
+            alpha,
+            frame.T_robot_cam,
+            frame.intrinsics,
+            self.ground_z_m,
+            up_in_robot(frame.T_world_robot),
+        )
+        if gp is None:
+            return None, None
+        return float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3])), "ground plane"
 
     def _centre(self, ref: RefinedRegion) -> tuple[float, float]:
         """The region's centroid, or, for a round target whose outline is cut straight
@@ -293,6 +311,14 @@ class Perception:
         if xs.size < self.model.min_area_px:
             return None
         return float(xs.mean()) + x0, float(ys.mean()) + y0
+
+
+def apparent_width_px(bbox: tuple[int, int, int, int], round_target: bool) -> float:
+    """A detected region's width (px) across its bbox; for a round target the larger of
+    width and height (a cut ball keeps its diameter along the cut)."""
+    x0, y0, x1, y1 = bbox
+    width = float(x1 - x0 + 1)
+    return max(width, float(y1 - y0 + 1)) if round_target else width
 
 
 def _box_distance(bbox: tuple[int, int, int, int], u: float, v: float) -> float:

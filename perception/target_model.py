@@ -10,7 +10,12 @@ its mean ratio is high enough (``region_llr_min``), so with no target in view th
 answers "no target" instead of naming the most salient rock.
 
 Learning also notes whether the examples' silhouettes are discs (a ball): then a
-partly hidden target's centre can be found from the visible arc of its outline.
+partly hidden target's centre can be found from the visible arc of its outline. And it
+may record the target's physical size (``diameter_m``: the known size of the target the
+robot is built to find) with ``width_bias_px``, how many pixels narrower than the target's
+true angular diameter the detections' regions come out on the learning frames (their rim
+pixels mix with the background and darken at the limb); with them a detection's apparent
+width gives its range (`perception.target_size`).
 
 The model is saved to and loaded from a small JSON file (schema
 ``chameleon.target_model/1``). `DEFAULT_MODEL_PATH` is the model shipped with the
@@ -20,6 +25,7 @@ package, learned from rendered frames of the flat and sand scenes.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -67,6 +73,18 @@ class TargetModel:
     n_background_px: int = 0
     #: the examples' silhouettes were discs (a ball): a cut outline can be completed
     round_target: bool = False
+    #: the target's diameter (m): the known size of the target the robot is built to find
+    #: (None: unknown; the monocular range then comes from the ground plane)
+    diameter_m: float | None = None
+    #: detections' apparent width falls short of the true angular diameter by this (px)
+    width_bias_px: float = 0.0
+
+    def __post_init__(self) -> None:
+        d = self.diameter_m
+        if d is not None and not (math.isfinite(d) and d > 0):
+            raise ValueError(f"diameter_m must be a positive finite number (m), got {d!r}")
+        if not math.isfinite(self.width_bias_px):
+            raise ValueError(f"width_bias_px must be finite (px), got {self.width_bias_px!r}")
 
     def pixel_llr(self, rgb: np.ndarray) -> np.ndarray:
         """HxW float32 LLR of every pixel."""
@@ -126,6 +144,8 @@ class TargetModel:
             "n_target_px": self.n_target_px,
             "n_background_px": self.n_background_px,
             "round_target": self.round_target,
+            "diameter_m": self.diameter_m,
+            "width_bias_px": round(float(self.width_bias_px), 4),
         }
 
     def save(self, path: str | Path) -> None:
@@ -170,6 +190,8 @@ class TargetModel:
             n_target_px=int(d["n_target_px"]),
             n_background_px=int(d["n_background_px"]),
             round_target=bool(d.get("round_target", False)),
+            diameter_m=None if d.get("diameter_m") is None else float(d["diameter_m"]),
+            width_bias_px=float(d.get("width_bias_px", 0.0)),
         )
 
 
