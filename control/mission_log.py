@@ -199,8 +199,9 @@ class TelemetryRow:
 @dataclass(frozen=True)
 class DetectionRecord:
     """The scan decision: camera, exposure stamp, pixel, bearing from that camera's optical
-    centre (robot axes, azimuth right +, elevation up +), range (m) and how it was had,
-    the target's estimated position in the robot frame at exposure (m)."""
+    centre (robot axes, azimuth right +, elevation up +), range (m) and how it was had
+    (`range_source`: "monocular known size", "monocular ground plane" or "default"), the
+    target's estimated position in the robot frame at exposure (m)."""
 
     camera: str
     stamp_s: float

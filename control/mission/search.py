@@ -13,8 +13,9 @@ eye motion is the search mode's:
 A failed eye leaves the other with the one-eyed plan. After a loss the search starts
 where the target was last seen: the body first turns to that direction. Every
 detection in every scan frame is logged; the decision (`perception.scan_decision`) picks
-one, whose range comes from the ground plane under it (a measurement) or, only when none
-exists, the configured default.
+one, whose range comes from perception's monocular range (a measurement: the target's
+known size, or the ground plane under it; `range_source` names which) or, only when
+none exists, the configured default.
 """
 
 from __future__ import annotations
@@ -251,7 +252,7 @@ class Search:
     def _accept(self, ctx: MissionContext, frame, det) -> None:
         """The target's first position from the chosen detection (ray + range)."""
         if det.range_mono_m is not None and math.isfinite(det.range_mono_m):
-            rng, src = float(det.range_mono_m), "monocular ground plane"
+            rng, src = float(det.range_mono_m), f"monocular {det.range_source}"
         else:
             rng, src = ctx.cfg.default_range_m, "default"
         b = det.bearing

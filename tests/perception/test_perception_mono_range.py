@@ -1,32 +1,43 @@
-"""The monocular ground-plane range against truth, with the robot standing on slopes.
+"""The monocular range against truth, with the robot standing on slopes.
 
 Between views the robot drives to a new place (on sand its attitude follows the dunes);
 the target rests on the terrain 2.5-14 m ahead and one eye looks near it. Perception's
-`range_mono_m` uses the attitude in `frame.T_world_robot` (the level plane through the
-wheels' contact); two references use the same detections: the plane of the robot's own
-axes (the estimate before, which ignored the attitude) and, as an instrument only, the
-level plane at the terrain's true height under the target (the map, which the robot does
-not have).
+`range_mono_m` with the packaged model comes from the target's known size (the model's
+`diameter_m`, the angle its corrected apparent width subtends: ``"known size"``). The
+same detections through the fallback (a model without a size: the level ground plane at
+the wheels' contact, from the attitude in `frame.T_world_robot`) and two references: the
+plane of the robot's own axes (which ignored the attitude) and, as an instrument only,
+the level plane at the terrain's true height under the target (the map, which the robot
+does not have). Truth is the simulator's range from the optical centre to the target's
+centre.
 
-Measured (seed 3, 40 views a scene, both eyes: 78 detections on flat, 76 on sand; 80
-views gave the same to 1-2 points): median |error| / range
-- flat: 2.4 % (p90 4.8 %) with the attitude, the same without (the floor is level);
-- sand: 24.9 % (p90 79 %, max 189 %) with the attitude; without it 47.4 % (p90 293 %, max
-  1580 %, and in 10 of the 76 detections the ray never meets the tilted plane), and 2.5 %
-  through the level plane at the true terrain height: what is left is the dunes' relief
-  between robot and target, which no attitude removes.
+Measured (40 views a scene, both eyes, seeds 3 / 7 / 11: 78 / 76 / 75 detections on flat,
+76 / 70 / 67 on sand), median |error| / range:
+- known size: flat 1.5 / 1.4 / 2.3 % (p90 4.5 %, max 13 %), sand 1.3 / 1.8 / 1.8 % (p90
+  6.1 / 4.6 %, max 13 %): the dunes play no part;
+- ground plane with the attitude (the same corrected width for the ball's radius): flat
+  0.6 / 0.6 / 0.8 %, sand 24.3 / 14.1 / 18.9 % (p90 75 %, max 175 %): the dunes' relief
+  between robot and target, which no attitude removes; through the true terrain height
+  (the map) 0.8 / 0.6 %; without the attitude 48 / 56 % (and in 10-14 detections the ray
+  never meets the tilted plane).
+- Combining the two (inverse variances: 0.5 px of width; a level ground to 1 cm against
+  the camera's 0.6 m height; the ground used only where it agrees within 2 sigma) gave
+  flat 0.7 / 1.0 / 1.0 % and sand 1.5 / 1.8 / 2.1 %: better on flat, no better on sand,
+  and it rests on a prior on the relief that the robot cannot check. The known size is
+  used alone where the model has it; the ground plane is the fallback.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 from perception_renders import capture_with_truth
 
-from perception.bearing import angular_radius, ground_point, up_in_robot
-from perception.pipeline import Perception
+from perception.bearing import angular_radius, ground_point, size_range, up_in_robot
+from perception.pipeline import Perception, apparent_width_px
 from perception.target_model import TargetModel
 from synth.ground_truth import TruthRequest
 from synth.scene import target_rest_position
@@ -43,10 +54,13 @@ def _capture_with_truth(rig: SimRig) -> dict:
 
 
 def _errors(scene: str, seed: int = 3, n: int = 40) -> dict[str, np.ndarray]:
-    perception = Perception(model=TargetModel.load())
+    model = TargetModel.load()
+    assert model.diameter_m is not None  # the packaged model knows its target's size
+    perception = Perception(model=model)
+    ground = Perception(model=dataclasses.replace(model, diameter_m=None))
     rig = SimRig(scene, "320x240", seed=seed)
     rng = np.random.default_rng([seed, 5])
-    err = {"attitude": [], "level_robot": [], "map": []}
+    err = {"size": [], "ground": [], "level_robot": [], "map": []}
     try:
         for _ in range(n):
             T = rig.true_pose()
@@ -71,56 +85,96 @@ def _errors(scene: str, seed: int = 3, n: int = 40) -> dict[str, np.ndarray]:
             rig.set_target(t)
             offset = tuple(np.radians(rng.uniform([-12, -8], [12, 8])))
             aim_eyes(rig, np.array(t), offset_rad=offset)
-            for f in _capture_with_truth(rig).values():
-                truth = f.truth.target
+            for tf in _capture_with_truth(rig).values():
+                truth = tf.truth.target
                 if not truth.visible or truth.visible_fraction < 0.9:
                     continue
+                f = tf.without_truth()
                 det = perception.detect(f)
                 if not det.detected or det.truncated or det.range_mono_m is None:
                     continue
-                err["attitude"].append(abs(det.range_mono_m - truth.range_m) / truth.range_m)
+                assert det.range_source == "known size"
+
+                def rel(r, true=truth.range_m):
+                    return abs(r - true) / true
+
+                err["size"].append(rel(det.range_mono_m))
+                gd = ground.detect(f)
+                assert gd.center_px == det.center_px and gd.bbox_px == det.bbox_px
+                if gd.range_mono_m is not None:
+                    assert gd.range_source == "ground plane"
+                    err["ground"].append(rel(gd.range_mono_m))
                 # the same detection through the two reference planes
-                x0, y0, x1, y1 = det.bbox_px
-                alpha = angular_radius(
-                    det.center_px, float(max(x1 - x0, y1 - y0) + 1), f.T_robot_cam, f.intrinsics
-                )
+                width = apparent_width_px(det.bbox_px, model.round_target) + model.width_bias_px
+                alpha = angular_radius(det.center_px, width, f.T_robot_cam, f.intrinsics)
                 o = f.T_robot_cam[:3, 3]
                 args = (det.center_px, alpha, f.T_robot_cam, f.intrinsics)
                 gp = ground_point(*args, perception.ground_z_m)
                 if gp is not None:
-                    r = float(np.linalg.norm(gp - o))
-                    err["level_robot"].append(abs(r - truth.range_m) / truth.range_m)
-                Tt = f.truth.T_world_robot
+                    err["level_robot"].append(rel(float(np.linalg.norm(gp - o))))
+                Tt = tf.truth.T_world_robot
                 up = up_in_robot(Tt)
                 contact = Tt[:3, :3] @ [0.0, 0.0, perception.ground_z_m] + Tt[:3, 3]
-                p = f.truth.target_position_world_m
+                p = tf.truth.target_position_world_m
                 dz = float(rig.scene.terrain.height_at(p[0], p[1])) - contact[2]
                 gp = ground_point(*args, perception.ground_z_m + dz / up[2], up)
-                r = float(np.linalg.norm(gp - o))
-                err["map"].append(abs(r - truth.range_m) / truth.range_m)
+                err["map"].append(rel(float(np.linalg.norm(gp - o))))
     finally:
         rig.close()
     return {k: np.array(v) for k, v in err.items()}
 
 
-def test_mono_range_on_flat_ground():
-    e = _errors("flat")
-    print(f"\nflat: mono range error median {100 * np.median(e['attitude']):.1f} %")
-    assert len(e["attitude"]) >= 40
-    assert np.median(e["attitude"]) <= 0.04  # measured 2.4 %
-    assert np.percentile(e["attitude"], 90) <= 0.08  # measured 4.8 %
-
-
-def test_mono_range_on_sand_uses_the_attitude():
-    e = _errors("sand")
+def _show(scene: str, e: dict[str, np.ndarray]) -> dict[str, float]:
     med = {k: float(np.median(v)) for k, v in e.items()}
     shown = ", ".join(f"{k} {100 * v:.1f} %" for k, v in med.items())
-    print(f"\nsand: mono range error median {shown}")
-    assert len(e["attitude"]) >= 40
-    # the geometry is right: through the true terrain height it is as good as on the floor
-    assert med["map"] <= 0.05  # measured 2.5 %
-    # with the attitude, the rest is the dunes' relief (measured 24.9 %, 23.6 % on 80 views)
-    assert med["attitude"] <= 0.40
-    # and it beats ignoring the attitude (measured 24.9 against 47.4 %)
-    assert med["attitude"] <= 0.9 * med["level_robot"]
-    assert np.percentile(e["attitude"], 90) <= 1.5  # measured 79 %; 293 % without
+    p90 = 100 * np.percentile(e["size"], 90)
+    print(f"\n{scene}: mono range error median {shown}; known size p90 {p90:.1f} %")
+    return med
+
+
+def test_mono_range_on_flat_ground():
+    e = _errors("flat")
+    med = _show("flat", e)
+    assert len(e["size"]) >= 40
+    # known size: measured median 1.5 / 1.4 / 2.3 % (seeds 3 / 7 / 11), p90 4.5 %, max
+    # 13 %; the bounds allow about 1.5-2x the worst
+    assert med["size"] <= 0.035
+    assert np.percentile(e["size"], 90) <= 0.09
+    assert e["size"].max() <= 0.25
+    # the fallback, the level ground plane, is good on level ground (measured 0.6-0.8 %)
+    assert med["ground"] <= 0.02
+
+
+def test_mono_range_on_sand_is_as_good_as_on_flat():
+    e = _errors("sand")
+    med = _show("sand", e)
+    assert len(e["size"]) >= 40
+    # known size: measured median 1.3 / 1.8 / 1.8 % (seeds 3 / 7 / 11), p90 6.1 / 4.6 %,
+    # max 13 %: as on flat; the bounds are flat's
+    assert med["size"] <= 0.035
+    assert np.percentile(e["size"], 90) <= 0.09
+    assert e["size"].max() <= 0.25
+    # the ground plane's geometry is right: through the true terrain height it is as
+    # good as on the floor (measured 0.8 / 0.6 %)
+    assert med["map"] <= 0.02
+    # the fallback without the map: the dunes' relief is left (measured 24.3 / 14.1 %),
+    # still better than ignoring the attitude (the plane of the robot's own axes)
+    assert med["ground"] <= 0.40
+    assert med["ground"] <= 0.9 * med["level_robot"]
+    # the known size does what the ground plane cannot (measured 1.3 against 24.3 %,
+    # 1.8 against 14.1 %)
+    assert med["size"] <= 0.25 * med["ground"]
+
+
+def test_size_range_is_the_tangent_geometry():
+    """A ball of diameter D at distance r: brute force over points of its surface, the
+    widest angle between the line of sight to its centre and the line to any of them is
+    the half-angle its outline subtends; `size_range` turns it back into r."""
+    u = np.random.default_rng(0).normal(size=(400000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    for r, d in [(2.0, 0.3), (7.5, 0.3), (1.0, 0.9)]:
+        p = u * (d / 2) + [0.0, 0.0, r]
+        alpha = float(np.arccos(p[:, 2] / np.linalg.norm(p, axis=1)).max())
+        # sampled points fall just short of the tangent circle: within 1e-4 of r here
+        assert size_range(alpha, d) == pytest.approx(r, rel=2e-4)
+    assert size_range(0.0, 0.3) is None and size_range(math.pi, 0.3) is None
