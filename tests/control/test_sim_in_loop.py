@@ -289,6 +289,24 @@ def test_mission_completes_with_one_eye(side, t0_s, how):
     assert sc["refined_px"]["max"] <= PAPER_ENVELOPE_PX
 
 
+#: a one-eyed start on sand ranges the target from its known size: measured detection
+#: range error 0.007 m at 3.9 m and world position rms 0.014 m (seed 0; with the ground
+#: plane it was 2.68 m and 2.62 m). The bounds are the monocular range's p90 over random
+#: views (6 % of 3.9 m: 0.23 m), since one view is one draw of it
+ONE_EYED_RANGE_TOL_M = 0.25
+ONE_EYED_WORLD_RMS_TOL_M = 0.25
+
+
+def test_one_eyed_start_on_sand_ranges_by_the_targets_size():
+    # the left eye dies during the first scan: the right eye alone finds, ranges and
+    # tracks the target, with no stereo fix ever
+    log, ev, sc, _ = _run("sand", xy=(4.0, 0.5), fail=("left", 1.0, "black"), track_frames=90)
+    assert log.success, log.reason
+    assert log.detection.range_source == "monocular known size"
+    assert abs(ev["detection"]["range_error_m"]) <= ONE_EYED_RANGE_TOL_M
+    assert sc["track_world_m"]["rms"] <= ONE_EYED_WORLD_RMS_TOL_M
+
+
 # -- determinism ----------------------------------------------------------------------
 
 
