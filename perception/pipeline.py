@@ -14,13 +14,13 @@ Search frame (the paper's recognition stage):
    for a round target cut along one side (a ripple, a rock or the image border hides
    part of it) the centre is that of the disc its uncut extent implies;
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
-   (`range_source` says which): where the model knows the target's diameter, from the
-   angle its apparent width subtends (``"known size"``: D / (2 sin a), the width corrected
-   by the model's learned `width_bias_px`); else from the ground under the target
-   (``"ground plane"``): it rests on the level plane (gravity's normal, from the roll and
-   pitch of `frame.T_world_robot`) through the wheels' contact, one wheel radius below
-   the robot frame; its apparent width gives its radius. No map: the pose's position and
-   yaw are not used.
+   (`perception.mono_range`; `range_source` says which): from the angle the target's
+   apparent width subtends where the model knows its diameter (``"known size"``, the
+   width corrected by the model's learned `width_bias_px`), from the ground under the
+   target (``"ground plane"``: it rests on the level plane, gravity's normal from the roll
+   and pitch of `frame.T_world_robot`, through the wheels' contact, one wheel radius below
+   the robot frame), or both combined where they agree (``"known size + ground plane"``).
+   No map: the pose's position and yaw are not used.
 
 Stereo: both eyes' detections triangulate to a robot-frame point and a range from the
 midpoint of the two optical centres. Tracking: a colour particle filter per camera,
@@ -44,17 +44,10 @@ from hw.interface import Frame
 from hw.kinematics import bearing_to_point
 from hw.spec import RigSpec
 from perception.attention import Focus, winner_take_all
-from perception.bearing import (
-    Bearing,
-    angular_radius,
-    ground_point,
-    pixel_bearing,
-    size_range,
-    stereo_point,
-    up_in_robot,
-)
+from perception.bearing import Bearing, pixel_bearing, stereo_point, up_in_robot
 from perception.hc_saliency import hc_saliency
 from perception.itti_saliency import itti_saliency
+from perception.mono_range import mono_range
 from perception.round_target import cut_disc_centre
 from perception.superpixels import RefinedRegion, refine_region
 from perception.target_model import TargetModel
@@ -203,25 +196,18 @@ class Perception:
         self, frame: Frame, center: tuple[float, float], bbox: tuple[int, int, int, int]
     ) -> tuple[float | None, str | None]:
         """(range from the optical centre to the target's centre (m), its source) of one
-        eye's detection: from the target's known size where the model has it, else from
-        the level ground plane; (None, None) when neither gives one."""
+        eye's detection (`perception.mono_range`: the target's known size where the model
+        has it, the level ground plane, or both where they agree)."""
         width = apparent_width_px(bbox, self.model.round_target) + self.model.width_bias_px
-        alpha = angular_radius(center, max(width, 1.0), frame.T_robot_cam, frame.intrinsics)
-        if self.model.diameter_m is not None:
-            r = size_range(alpha, self.model.diameter_m)
-            if r is not None:
-                return r, "known size"
-        gp = ground_point(
+        return mono_range(
             center,
-            alpha,
+            width,
             frame.T_robot_cam,
             frame.intrinsics,
             self.ground_z_m,
             up_in_robot(frame.T_world_robot),
+            self.model.diameter_m,
         )
-        if gp is None:
-            return None, None
-        return float(np.linalg.norm(gp - frame.T_robot_cam[:3, 3])), "ground plane"
 
     def _centre(self, ref: RefinedRegion) -> tuple[float, float]:
         """The region's centroid, or, for a round target whose outline is cut straight

@@ -20,10 +20,12 @@ Measured (40 views a scene, both eyes, seeds 3 / 7 / 11: 78 / 76 / 75 detections
   between robot and target, which no attitude removes; through the true terrain height
   (the map) 0.8 / 0.6 %; without the attitude 48 / 56 % (and in 10-14 detections the ray
   never meets the tilted plane).
-- Combining the two (inverse variances: 0.5 px of width; a level ground to 1 cm against
-  the camera's 0.6 m height; the ground used only where it agrees within 2 sigma) gave
-  flat 0.7 / 1.0 / 1.0 % and sand 1.5 / 1.8 / 2.1 %: better on flat, no better on sand,
-  and it rests on a prior on the relief that the robot cannot check. The known size is
+- Combining the two (`perception.mono_range` tried it: inverse-variance mean with 0.5 px of
+  width error and a ground level to 1 cm against the camera's 0.6 m height, used only where
+  the two agree within 2 sigma) gave flat 0.75 / 0.99 / 1.07 % and sand 1.47 / 1.84 / 2.11
+  % (max 20 against 13 %: a dune that agrees by chance); on the realistic rig (its attitude
+  and calibration errors) flat 2.9 / 1.5 % against the size's 2.4 / 1.9 %, sand 2.9 / 2.2
+  against 2.7 / 2.9 %. Better on a level floor of the ideal rig only, so the known size is
   used alone where the model has it; the ground plane is the fallback.
 """
 
