@@ -190,9 +190,21 @@ class TargetModel:
             n_target_px=int(d["n_target_px"]),
             n_background_px=int(d["n_background_px"]),
             round_target=bool(d.get("round_target", False)),
-            diameter_m=None if d.get("diameter_m") is None else float(d["diameter_m"]),
-            width_bias_px=float(d.get("width_bias_px", 0.0)),
+            diameter_m=_optional_number(d, "diameter_m", p, positive=True),
+            width_bias_px=_optional_number(d, "width_bias_px", p) or 0.0,
         )
+
+
+def _optional_number(d: dict, key: str, p: Path, positive: bool = False) -> float | None:
+    """d[key] as a float (a finite number, > 0 with `positive`), None when absent or null."""
+    v = d.get(key)
+    if v is None:
+        return None
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    if not ok or (positive and v <= 0):
+        want = "a positive number" if positive else "a finite number"
+        raise ValueError(f"{p}: {key} must be {want} or null, got {v!r}; learn the model again")
+    return float(v)
 
 
 def _smooth_hs(p: np.ndarray) -> np.ndarray:

@@ -43,6 +43,26 @@ def test_save_and_load_round_trip(model, tmp_path):
     assert back.region_llr_min == model.region_llr_min
 
 
+def test_target_size_round_trip_and_refusals(model, tmp_path):
+    import dataclasses
+    import json
+
+    sized = dataclasses.replace(model, diameter_m=0.3, width_bias_px=1.25)
+    p = tmp_path / "sized.json"
+    sized.save(p)
+    back = TargetModel.load(p)
+    assert back.diameter_m == 0.3 and back.width_bias_px == 1.25
+    plain = tmp_path / "plain.json"
+    model.save(plain)
+    assert TargetModel.load(plain).diameter_m is None  # no size: the ground plane ranges
+    for bad in (0.0, -0.3, "big", True):
+        d = json.loads(p.read_text())
+        d["diameter_m"] = bad
+        p.write_text(json.dumps(d))
+        with pytest.raises(ValueError, match=f"{p}.*diameter_m"):
+            TargetModel.load(p)
+
+
 def test_load_names_what_is_wrong(tmp_path):
     p = tmp_path / "bad.json"
     p.write_text('{"schema": "something/9"}')
