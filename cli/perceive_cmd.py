@@ -7,14 +7,16 @@ and writes DIR/perception.json (schema chameleon.perception/1)::
     {"schema": "chameleon.perception/1", "model": ..., "cameras": {
         "left": {"detected": ., "center_px": [u, v], "bearing_deg": {"azimuth": .,
                  "elevation": .}, "confidence": ., "bbox_px": [x0, y0, x1, y1], "truncated": .,
-                 "range_mono_m": ., "focus_rank": ., "foci_px": [[u, v, saliency], ...]},
+                 "range_mono_m": ., "range_source": "known size" | "ground plane",
+                 "focus_rank": ., "foci_px": [[u, v, saliency], ...]},
         "right": {...}},
      "stereo": {"range_m": ., "position_robot_m": [x, y, z], "bearing_deg": {...}}}
 
 Bearings are from each camera's optical centre in the robot's axes (azimuth right +,
 elevation up +); the stereo range is from the midpoint of the two optical centres and
-`stereo` is present only when both eyes see the target. Fields of an undetected camera
-are null.
+`stereo` is present only when both eyes see the target. `range_mono_m` is one eye's range
+to the target's centre, from the model's known target size or else the ground plane
+(`range_source`). Fields of an undetected camera are null.
 """
 
 from __future__ import annotations
