@@ -274,7 +274,7 @@ def test_target_path_file_moves_the_target(capsys, tmp_path):
 
 
 #: the realistic default mission's body heading error after alignment: measured
-#: -0.44 / -0.47 deg (sand / flat, seed 0) and at most 0.48 deg over seeds 0-3 and a second
+#: -0.29 / -0.46 deg (sand / flat, seed 0) and at most 0.46 deg over seeds 0-3 and a second
 #: placement (README); the bound allows about 2x, and sits near what the budget predicts
 #: (the 0.5 deg alignment tolerance plus the check look's bearing error, `chameleon budget`
 #: all sources: 0.19 deg max, plus the unseen yaw slip of the last correction)
