@@ -16,11 +16,11 @@ Search frame (the paper's recognition stage):
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
    (`perception.mono_range`; `range_source` says which): from the angle the target's
    apparent width subtends where the model knows its diameter (``"known size"``, the
-   width corrected by the model's learned `width_bias_px`), from the ground under the
+   width corrected by the model's learned `width_bias_px`), else from the ground under the
    target (``"ground plane"``: it rests on the level plane, gravity's normal from the roll
    and pitch of `frame.T_world_robot`, through the wheels' contact, one wheel radius below
-   the robot frame), or both combined where they agree (``"known size + ground plane"``).
-   No map: the pose's position and yaw are not used.
+   the robot frame; the fallback when the model has no size). No map: the pose's position
+   and yaw are not used.
 
 Stereo: both eyes' detections triangulate to a robot-frame point and a range from the
 midpoint of the two optical centres. Tracking: a colour particle filter per camera,
@@ -197,7 +197,7 @@ class Perception:
     ) -> tuple[float | None, str | None]:
         """(range from the optical centre to the target's centre (m), its source) of one
         eye's detection (`perception.mono_range`: the target's known size where the model
-        has it, the level ground plane, or both where they agree)."""
+        has it, else the level ground plane)."""
         width = apparent_width_px(bbox, self.model.round_target) + self.model.width_bias_px
         return mono_range(
             center,
