@@ -8,6 +8,13 @@
   a ground under the target higher by dz than the wheels' moves the range by r dz / h
   (h: the camera's height above the plane, about 0.6 m), so on dunes it is far off.
 
+A ball partly hidden (behind a box's edge, in a trough) looks narrower than it is, so its
+size range is too far, never too near. Where the level ground plane gives a range and the
+size range exceeds it more than SIZE_OVER_GROUND_MAX times, the ball is taken as cut and
+the ground plane's range is used: on the dunes the truth exceeded the ground plane's range
+by at most 1.66 times (213 detections, tests/perception/test_perception_mono_range.py);
+a sliver of a ball behind a box, 9 px of its 50, gave 51 m for 8.6 m.
+
 Combining the two (inverse-variance mean where they agree within 2 sigma) was measured and
 not adopted: see tests/perception/test_perception_mono_range.py and the README.
 """
@@ -18,6 +25,9 @@ import numpy as np
 
 from hw.optics import Intrinsics
 from perception.bearing import angular_radius, ground_point, size_range
+
+#: a size range beyond this many times the ground plane's is a partly hidden ball
+SIZE_OVER_GROUND_MAX = 2.0
 
 
 def mono_range(
@@ -34,11 +44,11 @@ def mono_range(
     is the level plane through robot-frame (0, 0, `ground_z_m`) with normal `up_robot`.
     (None, None) when neither the size nor the ground gives one."""
     alpha = angular_radius(uv_center, max(float(width_px), 1.0), T_robot_cam, intr)
-    if diameter_m is not None:
-        r = size_range(alpha, diameter_m)
-        if r is not None:
-            return r, "known size"
+    r_size = None if diameter_m is None else size_range(alpha, diameter_m)
     gp = ground_point(uv_center, alpha, T_robot_cam, intr, ground_z_m, up_robot)
-    if gp is None:
+    r_ground = None if gp is None else float(np.linalg.norm(gp - T_robot_cam[:3, 3]))
+    if r_size is not None and (r_ground is None or r_size <= SIZE_OVER_GROUND_MAX * r_ground):
+        return r_size, "known size"
+    if r_ground is None:
         return None, None
-    return float(np.linalg.norm(gp - T_robot_cam[:3, 3])), "ground plane"
+    return r_ground, "ground plane"

@@ -72,9 +72,13 @@ class Track:
             for s, uv in centres.items():
                 ctx.note_pixel(frames[s], uv)
             mono = None
-            if len(ctx.eyes.alive) == 1 and centres and ctx.filter_source != "stereo":
-                # one eye and no stereo fix ever: the range from the ground plane under its
-                # detection (with a stereo fix, the ray alone keeps the filter's range)
+            if len(centres) == 1 and ctx.filter_source != "stereo":
+                # one eye measures and the filter has no stereo fix since it (re)started:
+                # the range from that eye's detection (its known size or the ground
+                # plane); with a stereo fix, the ray alone keeps the filter's range. (One
+                # eye's ray at the filter's own range carries no range, and the filter's
+                # velocity along the ray then feeds on itself: a target half behind a box
+                # ran its range from 8 m to 0.1 m in three frames.)
                 s = next(iter(centres))
                 d = ctx.perception.detect(frames[s])
                 if d.detected and d.range_mono_m is not None and math.isfinite(d.range_mono_m):
@@ -83,9 +87,18 @@ class Track:
             up = ctx.fuse(meas, stamp) if meas is not None else None
             if up is None:
                 ctx.target.predict_to(stamp)
-            elif not up.accepted and fresh and fresh == set(centres) and _plausible(ctx, meas):
+            elif (
+                not up.accepted
+                and fresh
+                and fresh == set(centres)
+                and (meas[3] == "stereo" or mono is not None)
+                and _plausible(ctx, meas)
+            ):
                 # fresh detections the filter still rejects: the target manoeuvred beyond
-                # what the motion model expects; the detections are believed
+                # what the motion model expects; the detections are believed. Only where
+                # they say where the target is: one eye's ray at the filter's own range
+                # holds no range, and a filter restarted on it, thin across that ray, fuses
+                # the next ray from the same eye into a point near the eye itself
                 ctx.event(
                     "filter_reset",
                     f"fresh detection rejected at {up.distance_sigma:.1f} sigma: "
