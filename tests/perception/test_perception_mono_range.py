@@ -38,7 +38,12 @@ import numpy as np
 import pytest
 from perception_renders import capture_with_truth
 
+from hw.interface import JointState
+from hw.kinematics import RigKinematics
+from hw.optics import intrinsics_for
+from hw.spec import RigSpec
 from perception.bearing import angular_radius, ground_point, size_range, up_in_robot
+from perception.mono_range import mono_range
 from perception.pipeline import Perception, apparent_width_px
 from perception.target_model import TargetModel
 from synth.ground_truth import TruthRequest
@@ -180,3 +185,31 @@ def test_size_range_is_the_tangent_geometry():
         # sampled points fall just short of the tangent circle: within 1e-4 of r here
         assert size_range(alpha, d) == pytest.approx(r, rel=2e-4)
     assert size_range(0.0, 0.3) is None and size_range(math.pi, 0.3) is None
+
+
+def test_a_cut_ball_falls_back_to_the_ground_plane():
+    """Level ground, the camera tilted down at a ball of radius R whose centre lies on the
+    optical axis: the range t is where the axis rises R above the ground (by hand, a line
+    meeting a horizontal plane); the ball's whole width at the principal point is 2 fx
+    tan(asin(R / t)). A third of that width (a ball mostly hidden) makes the size range 3x
+    too far; the ground plane takes over."""
+    spec = RigSpec()
+    joints = JointState(left_tilt_rad=-0.15)
+    T = RigKinematics(spec).T_robot_cam(joints, "left")
+    intr = intrinsics_for(spec, 6.0, "320x240")
+    gz, R = -spec.geometry.wheel_radius_m, 0.15
+    o, axis = T[:3, 3], T[:3, 2]
+    t = (gz + R - o[2]) / axis[2]
+    uv = (float(intr.K[0, 2]), float(intr.K[1, 2]))
+    w = 2 * intr.fx * math.tan(math.asin(R / t))
+    up = np.array([0.0, 0.0, 1.0])
+    r, src = mono_range(uv, w, T, intr, gz, up, 2 * R)
+    assert src == "known size" and r == pytest.approx(t, rel=1e-6)
+    assert mono_range(uv, w, T, intr, gz, up, None) == (pytest.approx(t, rel=1e-6), "ground plane")
+    r, src = mono_range(uv, w / 3, T, intr, gz, up, 2 * R)
+    # the cut width also shrinks the radius r sin(a) the ground plane lifts the centre by:
+    # o_z + r axis_z = gz + r sin(a), by hand
+    a = math.atan(w / 3 / (2 * intr.fx))
+    t_cut = (gz - o[2]) / (axis[2] - math.sin(a))
+    assert src == "ground plane" and r == pytest.approx(t_cut, rel=1e-6)
+    assert abs(r - t) < 0.25 * t < abs(size_range(a, 2 * R) - t)  # far nearer than 3x
