@@ -249,8 +249,8 @@ class MissionContext:
             return None
         z, cov, origin, kind = meas
         cfg = self.cfg
-        # the first stereo fix replaces a guess along one eye's ray (the ground-plane
-        # range is what a flat-ground model gives, far looser than triangulation)
+        # the first stereo fix replaces a guess along one eye's ray (one eye's monocular
+        # range, from the target's size or the ground plane, is looser than triangulation)
         reset = reset or (kind == "stereo" and self.filter_source != "stereo")
         if kind == "stereo":
             self.filter_source = "stereo"

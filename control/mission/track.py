@@ -119,7 +119,7 @@ class Track:
             elif unseen_since is None:
                 unseen_since = stamp
             origin = ctx.eyes_origin_world(frames)
-            # a range from the flat-ground model alone is never sure
+            # a range from one eye's monocular range alone is never sure
             unsure = ctx.target.unsure(origin) or ctx.filter_source != "stereo"
             range_m = float(np.linalg.norm(ctx.target.position - origin))
             p_now = world_to_robot(f0.T_world_robot, ctx.target.position)
