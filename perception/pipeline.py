@@ -11,8 +11,9 @@ Search frame (the paper's recognition stage):
    accepted region near any focus: no target;
 4. SLIC superpixels around that region refine its extent and centre (a region that
    keeps fewer than the model's minimum pixels is no target: the next focus is tried);
-   for a round target cut along one side (a ripple, a rock or the image border hides
-   part of it) the centre is that of the disc its uncut extent implies;
+   for a round target the centre is that of the circle the visible part of its outline
+   lies on (a box, a ripple, a rock or the image border hiding part of it leaves the rest
+   of the outline inside that circle: `perception.round_target.arc_circle`);
 5. bearing from (u, v), `frame.T_robot_cam` and `frame.intrinsics`; monocular range
    from the ground under the target: it rests on the level plane (gravity's normal, from
    the roll and pitch of `frame.T_world_robot`) through the wheels' contact, one wheel
@@ -51,7 +52,7 @@ from perception.bearing import (
 )
 from perception.hc_saliency import hc_saliency
 from perception.itti_saliency import itti_saliency
-from perception.round_target import cut_disc_centre
+from perception.round_target import arc_circle, cut_disc_centre, outline_points
 from perception.superpixels import RefinedRegion, refine_region
 from perception.target_model import TargetModel
 from perception.tracker import ColourParticleFilter, TrackerConfig, TrackState
@@ -161,7 +162,7 @@ class Perception:
         rgb = _check_image(frame.image)
         foci = self.foci(rgb)
         llr = self.model.pixel_llr(rgb)
-        _, regions = self.model.regions(llr)
+        labels, regions = self.model.regions(llr)
         accepted = [r for r in regions if self.model.accepts(r)]
         radius = rgb.shape[1] / 12.0
         for f in foci:
@@ -172,7 +173,9 @@ class Perception:
             ref = refine_region(rgb, llr > self.model.pixel_llr_min, best.bbox)
             if ref is None or ref.area_px < self.model.min_area_px:
                 continue  # target-coloured pixels that no superpixel of the target holds
-            center = self._centre(ref)
+            x0, y0, x1, y1 = best.bbox
+            outline = outline_points(labels[y0 : y1 + 1, x0 : x1 + 1] == best.label) + (x0, y0)
+            center = self._centre(ref, outline, (rgb.shape[1], rgb.shape[0]))
             bearing = pixel_bearing(center, frame.T_robot_cam, frame.intrinsics)
             width = float(ref.bbox[2] - ref.bbox[0] + 1)
             if self.model.round_target:  # a cut ball keeps its diameter along the cut
@@ -205,12 +208,20 @@ class Perception:
             )
         return Detection(camera=frame.camera, detected=False, confidence=0.0, foci=tuple(foci))
 
-    def _centre(self, ref: RefinedRegion) -> tuple[float, float]:
-        """The region's centroid, or, for a round target whose outline is cut straight
-        along one side (a ripple, a rock or the image border hides part of it), the centre
-        of the disc its uncut extent implies."""
+    def _centre(
+        self, ref: RefinedRegion, outline: np.ndarray, image_size: tuple[int, int]
+    ) -> tuple[float, float]:
+        """The region's centroid, or, for a round target, the centre of the circle its
+        visible outline lies on (`outline`: the target-coloured pixels' own outline, which
+        keeps the thin bands and edge pixels superpixels drop): a box's edge or corner, a
+        ripple, a rock or the image border hiding part of it leaves that outline inside the
+        circle. Failing a circle, the centre of the disc a straight cut's uncut extent
+        implies."""
         if not self.model.round_target:
             return ref.center_px
+        arc = arc_circle(outline, image_size)
+        if arc is not None:
+            return arc.center_px
         c = cut_disc_centre(ref.bbox, ref.outline_px)
         return ref.center_px if c is None else c
 

@@ -1,14 +1,21 @@
 """The centre of a round target whose silhouette is partly hidden.
 
-The centroid of a region is the centre of what is visible. When a ripple of sand, a low
-rock or the image border hides part of a ball, that is not the ball's centre. A ball cut
-straight from one side keeps its full extent across the cut: the radius is half of it and
-the centre lies one radius inside the uncut edge (`cut_disc_centre`). This stays reliable
-on targets only ten pixels across, where fitting a circle to a short pixelated arc does
-not.
+The centroid of a region is the centre of what is visible. When a box, a ripple of sand,
+a low rock or the image border hides part of a ball, that is not the ball's centre. What
+hides it leaves the region's outline inside the ball's circle, while the ball's own
+silhouette lies on it: `arc_circle` finds the circle through the most outline points that
+holds the whole region, whatever the shape of the cut (straight, slanted, a box's corner,
+a sliver of less than half the ball). `cut_disc_centre` is the older estimate for a ball
+cut straight from one side, from its full extent across the cut (wrong when less than
+half of the ball shows: the extent is then a chord); the pipeline falls back on it when
+no circle can be fitted.
 """
 
 from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -55,3 +62,101 @@ def cut_disc_centre(
     # outline pixel centres lie half a pixel inside the silhouette's edge
     votes = [_on_circle(outline, cx, cy, r - 0.5, tol_px) for cx, cy in cands]
     return cands[int(np.argmax(votes))]
+
+
+def _circles_through(p1: np.ndarray, p2: np.ndarray, p3: np.ndarray):
+    """Centres (Kx2) and radii (K) of the circles through K point triples; NaN when the
+    three are collinear."""
+    a = p2 - p1
+    b = p3 - p1
+    d = 2.0 * (a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    aa = (a**2).sum(1)
+    bb = (b**2).sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = (b[:, 1] * aa - a[:, 1] * bb) / d
+        uy = (a[:, 0] * bb - b[:, 0] * aa) / d
+    c = p1 + np.stack([ux, uy], 1)
+    return c, np.hypot(ux, uy)
+
+
+def _fit_circle(points: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares circle (cx, cy, r) through points: the algebraic (Kasa) fit, then
+    Gauss-Newton steps on the geometric distances."""
+    x, y = points[:, 0], points[:, 1]
+    A = np.stack([x, y, np.ones_like(x)], 1)
+    sol, *_ = np.linalg.lstsq(A, x**2 + y**2, rcond=None)
+    cx, cy = sol[0] / 2, sol[1] / 2
+    r = math.sqrt(max(sol[2] + cx**2 + cy**2, 1e-9))
+    for _ in range(5):
+        dx, dy = x - cx, y - cy
+        d = np.maximum(np.hypot(dx, dy), 1e-9)
+        J = np.stack([-dx / d, -dy / d, -np.ones_like(d)], 1)
+        step, *_ = np.linalg.lstsq(J, -(d - r), rcond=None)
+        cx, cy, r = cx + step[0], cy + step[1], r + step[2]
+    return float(cx), float(cy), float(r)
+
+
+@dataclass(frozen=True)
+class ArcCircle:
+    """The circle the visible arc of a round target's outline lies on (pixels)."""
+
+    center_px: tuple[float, float]
+    radius_px: float
+    #: outline points on the circle, and outline points considered (border points left out)
+    n_on: int
+    n_points: int
+
+
+def arc_circle(
+    outline: np.ndarray,
+    image_size: tuple[int, int],
+    tol_px: float = 0.75,
+    max_vertices: int = 24,
+) -> ArcCircle | None:
+    """The circle through the most outline points of a region that holds the whole region.
+
+    What hides part of a ball (a box's edge, a dune's crest, the colour model missing its
+    shaded side) leaves the region's outline inside the ball's circle; the ball's own
+    silhouette lies on it. Candidates are the circles through triples of the outline's
+    convex-hull vertices (at most `max_vertices` of them, evenly spaced): an occluder's edge
+    or corner is concave or straight seen from the region, never a hull vertex except where
+    it meets the circle. A candidate must contain every outline point (within `tol_px`) and
+    is scored by the outline points within `tol_px` of it; points on the image border
+    (`image_size` (width, height)) are the border's, not the ball's, and do not score. The
+    best candidate is refined by a least-squares fit to its points. None when fewer than
+    three points could lie on the ball's outline.
+    """
+    pts = np.asarray(outline, np.float64)
+    if len(pts) < 5:
+        return None
+    w, h = image_size
+    inner = (pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)
+    hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    hull = hull[(hull[:, 0] > 0) & (hull[:, 1] > 0) & (hull[:, 0] < w - 1) & (hull[:, 1] < h - 1)]
+    if len(hull) < 3 or inner.sum() < 3:
+        return None
+    if len(hull) > max_vertices:
+        hull = hull[np.linspace(0, len(hull) - 1, max_vertices).round().astype(int)]
+    extent = float(np.ptp(pts, axis=0).max()) + 1.0
+    i, j, k = np.array(list(itertools.combinations(range(len(hull)), 3))).T
+    c, r = _circles_through(hull[i], hull[j], hull[k])
+    ok = np.isfinite(r) & (r <= extent) & (r >= 0.5 * extent - 1.0)
+    c, r = c[ok], r[ok]
+    if not len(r):
+        return None
+    d = np.hypot(pts[None, :, 0] - c[:, None, 0], pts[None, :, 1] - c[:, None, 1])
+    res = d - r[:, None]
+    holds = (res <= tol_px).all(1)
+    score = ((np.abs(res) < tol_px) & inner[None, :]).sum(1)
+    score = np.where(holds, score, -1)
+    best = int(np.argmax(score))
+    if score[best] < 3:
+        return None
+    on = (np.abs(res[best]) < tol_px) & inner
+    cx, cy, rr = float(c[best][0]), float(c[best][1]), float(r[best])
+    if on.sum() >= 4:  # refined while the fit still holds the region
+        fx, fy, fr = _fit_circle(pts[on])
+        fres = np.hypot(pts[:, 0] - fx, pts[:, 1] - fy) - fr
+        if math.isfinite(fx + fy + fr) and (fres <= 2 * tol_px).all():
+            cx, cy, rr = fx, fy, fr
+    return ArcCircle((cx, cy), rr, int(on.sum()), int(inner.sum()))
