@@ -1,0 +1,98 @@
+"""The centre of a partly hidden ball from the circle its visible outline lies on
+(`perception.round_target.arc_circle`), on pixel discs drawn by hand (a pixel is the
+ball's when its centre is within the radius) and hidden by boxes, slanted edges and the
+image border, against the disc's known centre."""
+
+import math
+
+import numpy as np
+import pytest
+
+from perception.round_target import arc_circle, cut_disc_centre, outline_points
+
+SHAPE = (100, 120)  # rows, columns
+CX, CY = 60.3, 50.6
+
+
+def _disc(r: float, cx: float = CX, cy: float = CY) -> np.ndarray:
+    yy, xx = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]]
+    return np.hypot(xx - cx, yy - cy) <= r
+
+
+def _hidden(r: float, how: str) -> np.ndarray:
+    """The disc of radius r at (CX, CY) with part of it hidden `how`."""
+    yy, xx = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]]
+    u, v = xx - CX, yy - CY
+    hide = {
+        # a box's top-left corner in front of the ball's lower right quarter
+        "box corner": (u > -0.2 * r) & (v > 0.1 * r),
+        # a slanted edge (a dune's flank) across the lower part, 30 deg from level
+        "slanted edge": v * math.cos(math.radians(30)) + u * math.sin(math.radians(30)) > 0.2 * r,
+        # a box in front of all but a sliver on the left: less than half the ball shows
+        "sliver": u > -0.55 * r,
+        # a box below, only a cap above it shows
+        "cap": v > -0.55 * r,
+        # a thin post in front of the middle
+        "post": np.abs(u - 0.1 * r) < 0.25 * r,
+    }[how]
+    return _disc(r) & ~hide
+
+
+def _err(c) -> float:
+    return math.hypot(c[0] - CX, c[1] - CY)
+
+
+def _centroid_err(m: np.ndarray) -> float:
+    ys, xs = np.nonzero(m)
+    return _err((xs.mean(), ys.mean()))
+
+
+def test_a_whole_disc_gives_its_centre():
+    for r in (4.0, 6.0, 10.0, 25.0):
+        a = arc_circle(outline_points(_disc(r)), SHAPE[::-1])
+        # measured at most 0.14 px (r = 4); margin 0.1
+        assert a is not None and _err(a.center_px) < 0.25, (r, a)
+        # outline pixel centres lie about half a pixel inside the disc's edge
+        assert abs(a.radius_px - (r - 0.5)) < 0.6
+
+
+@pytest.mark.parametrize("how", ["box corner", "slanted edge", "sliver", "cap", "post"])
+@pytest.mark.parametrize("r", [6.0, 10.0])
+def test_a_hidden_disc_gives_its_centre(how, r):
+    m = _hidden(r, how)
+    a = arc_circle(outline_points(m), SHAPE[::-1])
+    assert a is not None
+    # measured at most 0.87 px over these cases (r 6 and 10 px, the worst a cap of a fifth
+    # of the ball), 0.5 px margin; the visible part's centroid is 1-7.5 px off
+    assert _err(a.center_px) < 1.4, (how, r, a)
+    assert _err(a.center_px) < 0.4 * _centroid_err(m) or how == "post"
+
+
+@pytest.mark.parametrize("how", ["sliver", "cap"])
+def test_less_than_half_shown_defeats_the_straight_cut_estimate(how):
+    # the cut disc's extent across the cut is a chord, not the diameter, when less than
+    # half of the ball shows: the older estimate is off by pixels, the arc's circle is not
+    r = 10.0
+    m = _hidden(r, how)
+    ys, xs = np.nonzero(m)
+    bbox = (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max()))
+    old = cut_disc_centre(bbox, outline_points(m))
+    a = arc_circle(outline_points(m), SHAPE[::-1])
+    assert old is not None and _err(old) > 1.0  # measured 1.8 and 2.1 px
+    assert _err(a.center_px) < 0.5 * _err(old)
+
+
+def test_the_image_border_is_not_the_ball_outline():
+    # a disc centred 4 px inside the left border: the border's column of outline points
+    # must not count as the ball's
+    r, cx = 9.0, 4.3
+    m = _disc(r, cx=cx)
+    a = arc_circle(outline_points(m), SHAPE[::-1])
+    # measured 0.11 px
+    assert a is not None and math.hypot(a.center_px[0] - cx, a.center_px[1] - CY) < 0.4
+
+
+def test_too_few_points_give_no_circle():
+    m = np.zeros(SHAPE, bool)
+    m[10, 10:12] = True
+    assert arc_circle(outline_points(m), SHAPE[::-1]) is None
