@@ -111,7 +111,8 @@ def arc_circle(
     outline: np.ndarray,
     image_size: tuple[int, int],
     tol_px: float = 0.75,
-    max_vertices: int = 24,
+    max_vertices: int = 16,
+    max_points: int = 64,
 ) -> ArcCircle | None:
     """The circle through the most outline points of a region that holds the whole region.
 
@@ -120,8 +121,9 @@ def arc_circle(
     silhouette lies on it. Candidates are the circles through triples of the outline's
     convex-hull vertices (at most `max_vertices` of them, evenly spaced): an occluder's edge
     or corner is concave or straight seen from the region, never a hull vertex except where
-    it meets the circle. A candidate must contain every outline point (within `tol_px`) and
-    is scored by the outline points within `tol_px` of it; points on the image border
+    it meets the circle. A candidate must contain every outline point (within `tol_px`: it
+    holds every hull vertex) and is scored by the outline points within `tol_px` of it
+    (at most `max_points` of them, evenly spaced along the outline); points on the image border
     (`image_size` (width, height)) are the border's, not the ball's, and do not score. The
     best candidate is refined by a least-squares fit to its points. None when fewer than
     three points could lie on the ball's outline.
@@ -132,11 +134,13 @@ def arc_circle(
     w, h = image_size
     inner = (pts[:, 0] > 0) & (pts[:, 1] > 0) & (pts[:, 0] < w - 1) & (pts[:, 1] < h - 1)
     hull = cv2.convexHull(pts.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    corners = hull  # a circle holds the region when it holds these
     hull = hull[(hull[:, 0] > 0) & (hull[:, 1] > 0) & (hull[:, 0] < w - 1) & (hull[:, 1] < h - 1)]
     if len(hull) < 3 or inner.sum() < 3:
         return None
     if len(hull) > max_vertices:
         hull = hull[np.linspace(0, len(hull) - 1, max_vertices).round().astype(int)]
+    some = np.linspace(0, len(pts) - 1, min(len(pts), max_points)).round().astype(int)
     extent = float(np.ptp(pts, axis=0).max()) + 1.0
     i, j, k = np.array(list(itertools.combinations(range(len(hull)), 3))).T
     c, r = _circles_through(hull[i], hull[j], hull[k])
@@ -144,15 +148,17 @@ def arc_circle(
     c, r = c[ok], r[ok]
     if not len(r):
         return None
-    d = np.hypot(pts[None, :, 0] - c[:, None, 0], pts[None, :, 1] - c[:, None, 1])
-    res = d - r[:, None]
-    holds = (res <= tol_px).all(1)
-    score = ((np.abs(res) < tol_px) & inner[None, :]).sum(1)
+
+    def residuals(p: np.ndarray) -> np.ndarray:
+        return np.hypot(p[None, :, 0] - c[:, None, 0], p[None, :, 1] - c[:, None, 1]) - r[:, None]
+
+    holds = (residuals(corners) <= tol_px).all(1)
+    score = ((np.abs(residuals(pts[some])) < tol_px) & inner[some][None, :]).sum(1)
     score = np.where(holds, score, -1)
     best = int(np.argmax(score))
     if score[best] < 3:
         return None
-    on = (np.abs(res[best]) < tol_px) & inner
+    on = (np.abs(np.hypot(*(pts - c[best]).T) - r[best]) < tol_px) & inner
     cx, cy, rr = float(c[best][0]), float(c[best][1]), float(r[best])
     if on.sum() >= 4:  # refined while the fit still holds the region
         fx, fy, fr = _fit_circle(pts[on])

@@ -35,15 +35,15 @@ from synth.sim_rig import SimRig
 N_PLACEMENTS = int(os.environ.get("SIL_PLACEMENTS", "4"))
 TRACK_S = float(os.environ.get("SIL_TRACK_S", "10"))
 
-#: stated tolerances (the issue's figures; measured values in the comments, seed 0)
-BEARING_TOL_DEG = 0.3  # measured <= 0.21 over 40 unhidden placements on the ideal rig
-#: a partly hidden target's visible part biases its centre: measured up to 0.53 deg over
-#: 10 hidden placements (experiment search, seed 0), margin 0.1
-HIDDEN_BEARING_TOL_DEG = 0.65
-#: and the body's heading, aimed at the stereo point of the visible part: measured up to
-#: 1.18 deg over 10 hidden placements, margin 0.3
-HIDDEN_BODY_TOL_DEG = 1.5
-BODY_TOL_DEG = 1.0  # measured <= 0.2
+#: stated tolerances, within the issue's 0.3 deg and 1 deg (measured values in the comments,
+#: ideal rig, seed 0, 40 placements of `SIL_PLACEMENTS=20`, 10 of them partly hidden: a
+#: hidden ball's centre is the circle its visible outline lies on, so the hidden ones need
+#: no looser bound): bearing error at detection at most 0.11 deg in the open and 0.16 deg
+#: hidden (was 0.53 when the centre came from the visible part's extent), margin 0.09
+BEARING_TOL_DEG = 0.25
+#: body heading error after alignment: at most 0.46 deg in the open, 0.28 deg hidden (was
+#: 0.40), margin 0.24
+BODY_TOL_DEG = 0.7
 REFINED_RMS_TOL_PX = 5.0  # the bound; measured 0.4-1.6
 PAPER_ENVELOPE_PX = 15.0  # the paper's +/-15 px; measured max 7.6 (head-on at 0.5 m/s)
 
@@ -135,12 +135,8 @@ def test_seeded_placement_is_found_and_faced(scene, placement):
     log, ev, sc, _ = _run(scene, xy=placement["xy_m"], track_frames=3)
     assert log.detections, f"not found: {log.reason}; {sc['why']}"
     e = ev["detection"]["bearing_error_deg"]
-    tol = HIDDEN_BEARING_TOL_DEG if placement["kind"] == "hidden" else BEARING_TOL_DEG
-    assert math.hypot(e["azimuth"], e["elevation"]) <= tol
-    hidden = placement["kind"] == "hidden"
-    assert abs(ev["alignment"]["body_error_deg"]) <= (
-        HIDDEN_BODY_TOL_DEG if hidden else BODY_TOL_DEG
-    )
+    assert math.hypot(e["azimuth"], e["elevation"]) <= BEARING_TOL_DEG
+    assert abs(ev["alignment"]["body_error_deg"]) <= BODY_TOL_DEG
     assert sc["false_detections"] == 0
 
 

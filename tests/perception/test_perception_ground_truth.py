@@ -75,7 +75,8 @@ def test_detection_rate_and_bearing_error(scene, perception):
     )
     assert rate >= 0.99
     assert med <= 0.1
-    assert p95 <= 0.2  # the issue asks for 0.3; measured about 0.1
+    # the issue asks for 0.3; measured 0.069 (sand) and 0.063 deg (flat), margin 0.05
+    assert p95 <= 0.12
 
 
 @pytest.mark.parametrize("scene", SCENES)
@@ -221,7 +222,9 @@ def test_tracking_300_frames_with_motion_vibration_lighting_and_occlusion(tmp_pa
         f"\ntracking: mean error {errs.mean():.2f} px, max {errs.max():.2f} px, "
         f"occluded frames {(vis < 0.85).sum()} (min visible {vis.min():.2f}), lost {any(lost)}"
     )
-    assert errs.mean() <= 3.0
+    # measured 1.48 px (2.15 before a partly hidden ball's centre came from its outline's
+    # circle), margin 0.5
+    assert errs.mean() <= 2.0
     assert not any(lost)
 
 
