@@ -96,3 +96,72 @@ def test_too_few_points_give_no_circle():
     m = np.zeros(SHAPE, bool)
     m[10, 10:12] = True
     assert arc_circle(outline_points(m), SHAPE[::-1]) is None
+
+
+# -- rendered: balls behind the scenes' objects ------------------------------------------
+
+
+def _hidden_views(scene: str, n_placements: int = 20):
+    """Frames (with truth) of the experiment's hidden placements (every fourth of
+    `n_placements`, 1.2-2.5 m behind an object), each eye looking at the ball with a
+    random offset, at the search zoom (6 mm), 9 and 12 mm."""
+    from perception_renders import capture_with_truth
+
+    from cli.experiment_cmd import placements
+    from synth.ground_truth import TruthRequest
+    from synth.scene import compile_scene, load_scene, target_rest_position
+    from synth.sim_rig import SimRig
+    from synth.views import aim_eyes
+
+    rng = np.random.default_rng(5)
+    rig = SimRig(scene=scene, resolution="320x240", seed=0)
+    out = []
+    try:
+        for p in placements(compile_scene(load_scene(scene), 0), n_placements, 0):
+            if p["kind"] != "hidden":
+                continue
+            target = target_rest_position(rig.scene, *p["xy_m"])
+            rig.set_target(target)
+            for focal in (6.0, 9.0, 12.0):
+                offset = np.radians(rng.uniform(-4.0, 4.0, 2))
+                aim_eyes(rig, target, offset_rad=tuple(offset), focal_mm=focal)
+                req = TruthRequest(target=True, mask=True)
+                out.extend(capture_with_truth(rig, request=req).values())
+    finally:
+        rig.close()
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["flat", "sand"])
+def test_rendered_hidden_balls_are_centred_on_their_circle(scene):
+    from perception.pipeline import Perception
+
+    perception = Perception()
+    errs, visible_part, missed = [], [], 0
+    for f in _hidden_views(scene):
+        t = f.truth.target
+        if not (t.visible and 0.1 <= t.visible_fraction < 0.95):
+            continue
+        x0, y0, x1, y1 = t.bbox_px
+        if x0 <= 0 or y0 <= 0 or x1 >= f.image.shape[1] - 1 or y1 >= f.image.shape[0] - 1:
+            continue  # the image border's cut is the scan decision's business
+        d = perception.detect(f.without_truth())
+        if not d.detected:
+            missed += 1
+            continue
+        errs.append(math.hypot(*np.subtract(d.center_px, t.center_px)))
+        ys, xs = np.nonzero(f.truth.mask)  # the visible part's true centroid
+        visible_part.append(math.hypot(xs.mean() - t.center_px[0], ys.mean() - t.center_px[1]))
+    errs, visible_part = np.array(errs), np.array(visible_part)
+    print(
+        f"\n{scene}: {len(errs)} partly hidden views; centre error median {np.median(errs):.2f}"
+        f" px, max {errs.max():.2f} px (the visible part's centroid: median "
+        f"{np.median(visible_part):.2f} px, max {visible_part.max():.2f} px); {missed} missed"
+    )
+    assert len(errs) >= 6 and missed <= 0.1 * (len(errs) + missed)
+    # measured median / max 0.36 / 1.38 px (flat, 29 views) and 0.45 / 0.91 px (sand, 9);
+    # the visible part's extent gave 1.47 / 5.71 and 0.66 / 1.92 px. Margin 0.35 / 0.6 px
+    assert errs.max() < 2.0 and np.median(errs) < 0.8
+    # the visible part's own centroid is 4-6 px off in the median
+    assert np.median(errs) < 0.2 * np.median(visible_part)
