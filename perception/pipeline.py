@@ -58,10 +58,6 @@ from perception.target_model import TargetModel
 from perception.tracker import ColourParticleFilter, TrackerConfig, TrackState
 
 HC_MAX_WIDTH = 320
-#: a whole ball's target-coloured pixels fill at least 98 % of the circle its outline lies
-#: on (measured over 305 rendered views of whole balls, 8-80 px across); a ball that fills
-#: less than this is partly hidden
-WHOLE_DISC_COVER = 0.97
 
 
 @dataclass(frozen=True)
@@ -295,9 +291,9 @@ class Perception:
     def _refine_track(self, rgb: np.ndarray, st: TrackState) -> tuple[float, float] | None:
         """Centroid of the target model's pixels in the tracker's window (1.5x), or None
         when too few of them are there. The histogram likelihood is flat within a pixel
-        or two of the optimum; the colour centroid is not. A round target whose pixels
-        fill less of their outline's circle than a whole one does (a dune's crest or a
-        box hides part of it) is at that circle's centre instead."""
+        or two of the optimum; the colour centroid is not. (Not the circle of a round
+        target's outline, as in `detect`: while the eyes move, blur shortens the ball
+        across the motion and that fit would read it as cut on one side.)"""
         h, w = rgb.shape[:2]
         u, v = st.center_px
         hx, hy = 1.5 * st.half_size_px[0], 1.5 * st.half_size_px[1]
@@ -306,17 +302,9 @@ class Perception:
         if x1 - x0 < 2 or y1 - y0 < 2:
             return None
         like = self.model.pixel_llr(np.ascontiguousarray(rgb[y0:y1, x0:x1]))
-        target_like = like > self.model.pixel_llr_min
-        ys, xs = np.nonzero(target_like)
+        ys, xs = np.nonzero(like > self.model.pixel_llr_min)
         if xs.size < self.model.min_area_px:
             return None
-        if self.model.round_target:  # part of the ball hidden: its circle's centre
-            # (the window's own edges, like the image border, are no part of the ball)
-            arc = arc_circle(outline_points(target_like), (x1 - x0, y1 - y0))
-            if arc is not None:
-                whole = math.pi * (arc.radius_px + 0.5) ** 2
-                if xs.size < WHOLE_DISC_COVER * whole:
-                    return arc.center_px[0] + x0, arc.center_px[1] + y0
         return float(xs.mean()) + x0, float(ys.mean()) + y0
 
 
