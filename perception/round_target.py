@@ -121,12 +121,15 @@ def arc_circle(
     silhouette lies on it. Candidates are the circles through triples of the outline's
     convex-hull vertices (at most `max_vertices` of them, evenly spaced): an occluder's edge
     or corner is concave or straight seen from the region, never a hull vertex except where
-    it meets the circle. A candidate must contain every outline point (within `tol_px`: it
-    holds every hull vertex) and is scored by the outline points within `tol_px` of it
-    (at most `max_points` of them, evenly spaced along the outline); points on the image border
-    (`image_size` (width, height)) are the border's, not the ball's, and do not score. The
-    best candidate is refined by a least-squares fit to its points. None when fewer than
-    three points could lie on the ball's outline.
+    it meets the circle. A candidate has a radius between half the region's extent and its
+    extent, must contain every outline point (within `tol_px`: it holds every hull vertex)
+    and is scored by the outline points within `tol_px` of it (at most `max_points` of
+    them, evenly spaced along the outline); points on the image border (`image_size`
+    (width, height)) are the border's, not the ball's, and do not score. The best candidate
+    is refined by a least-squares fit to its points while that fit still holds the region
+    (within 2 `tol_px`). Pixel coordinates in, pixel coordinates out; outline pixel centres
+    lie about half a pixel inside the silhouette's edge, and so does the circle. None when
+    fewer than three points could lie on the ball's outline.
     """
     pts = np.asarray(outline, np.float64)
     if len(pts) < 5:
