@@ -277,7 +277,7 @@ def test_target_path_file_moves_the_target(capsys, tmp_path):
 #: -0.44 / -0.47 deg (sand / flat, seed 0) and at most 0.48 deg over seeds 0-3 and a second
 #: placement (README); the bound allows about 2x, and sits near what the budget predicts
 #: (the 0.5 deg alignment tolerance plus the check look's bearing error, `chameleon budget`
-#: all sources: 0.19 deg max, plus the unseen yaw slip of the last correction)
+#: all sources: 0.20 deg max, plus the unseen yaw slip of the last correction)
 REALISTIC_BODY_TOL_DEG = 1.0
 #: frames predicted rather than measured: measured 0 of 90 on both scenes (seed 0); the
 #: mission grades itself degraded beyond 10 %
@@ -298,10 +298,11 @@ def test_realistic_default_mission_succeeds_aligned(capsys, tmp_path, scene):
     assert len(track) == 90
     assert sum(r["predicted"] for r in track) <= REALISTIC_PREDICTED_MAX
     # within `chameleon budget`'s all-sources figures (sand, 10 trials): bearing at most
-    # 0.194 deg (the mission measured up to 0.205 on flat, seed 2; 0.25 allows ~20 %),
-    # refined centre rms 3.95 px / max 7.48 px, world position max 0.69 m
+    # 0.198 deg (the mission measured up to 0.212 on flat, seed 2; 0.25 allows ~20 %),
+    # refined centre rms 4.02 px / max 7.48 px, world position max 0.574 m (the mission:
+    # 0.475 m on sand, 0.258 m on flat at seed 0; at most 0.49 m over seeds 0-3)
     b = ev["detection"]["bearing_error_deg"]
     assert abs(b["azimuth"]) <= 0.25 and abs(b["elevation"]) <= 0.25
     t = ev["tracking"]
-    assert t["refined_px"]["rms"] <= 3.95 and t["refined_px"]["max"] <= 7.48
-    assert t["world_m"]["max"] <= 0.69
+    assert t["refined_px"]["rms"] <= 4.02 and t["refined_px"]["max"] <= 7.48
+    assert t["world_m"]["max"] <= 0.574
