@@ -83,9 +83,18 @@ class Track:
             up = ctx.fuse(meas, stamp) if meas is not None else None
             if up is None:
                 ctx.target.predict_to(stamp)
-            elif not up.accepted and fresh and fresh == set(centres) and _plausible(ctx, meas):
+            elif (
+                not up.accepted
+                and fresh
+                and fresh == set(centres)
+                and _plausible(ctx, meas)
+                and (meas[3] == "stereo" or len(ctx.eyes.alive) == 1)
+            ):
                 # fresh detections the filter still rejects: the target manoeuvred beyond
-                # what the motion model expects; the detections are believed
+                # what the motion model expects; the detections are believed. Not one eye's
+                # while the other works and sees nothing (the target is going behind
+                # something): a filter restarted on one ray has no range, and the next rays
+                # of that eye, from a few millimetres away, would triangulate one
                 ctx.event(
                     "filter_reset",
                     f"fresh detection rejected at {up.distance_sigma:.1f} sigma: "
