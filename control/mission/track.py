@@ -91,14 +91,16 @@ class Track:
                 not up.accepted
                 and fresh
                 and fresh == set(centres)
-                and (meas[3] == "stereo" or mono is not None)
                 and _plausible(ctx, meas)
+                and (meas[3] == "stereo" or (mono is not None and len(ctx.eyes.alive) == 1))
             ):
                 # fresh detections the filter still rejects: the target manoeuvred beyond
-                # what the motion model expects; the detections are believed. Only where
-                # they say where the target is: one eye's ray at the filter's own range
-                # holds no range, and a filter restarted on it, thin across that ray, fuses
-                # the next ray from the same eye into a point near the eye itself
+                # what the motion model expects; the detections are believed. One eye's only
+                # where that eye is the last one working and its detection carries its own
+                # range: one eye's ray at the filter's own range holds no range, and a filter
+                # restarted on it, thin across that ray, fuses the next ray from the same eye
+                # into a point near the eye itself; while the other eye works and sees
+                # nothing, the target is going behind something
                 ctx.event(
                     "filter_reset",
                     f"fresh detection rejected at {up.distance_sigma:.1f} sigma: "

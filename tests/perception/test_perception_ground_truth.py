@@ -75,7 +75,8 @@ def test_detection_rate_and_bearing_error(scene, perception):
     )
     assert rate >= 0.99
     assert med <= 0.1
-    assert p95 <= 0.2  # the issue asks for 0.3; measured about 0.1
+    # the issue asks for 0.3; measured 0.069 (sand) and 0.063 deg (flat), margin 0.05
+    assert p95 <= 0.12
 
 
 @pytest.mark.parametrize("scene", SCENES)
