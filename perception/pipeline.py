@@ -175,7 +175,7 @@ class Perception:
                 continue  # target-coloured pixels that no superpixel of the target holds
             x0, y0, x1, y1 = best.bbox
             outline = outline_points(labels[y0 : y1 + 1, x0 : x1 + 1] == best.label) + (x0, y0)
-            center = self._centre(ref, outline, (rgb.shape[1], rgb.shape[0]))
+            center = self._centre(ref, outline, best.bbox, (rgb.shape[1], rgb.shape[0]))
             bearing = pixel_bearing(center, frame.T_robot_cam, frame.intrinsics)
             rng, src = self._mono_range(frame, center, ref.bbox)
             x0, y0, x1, y1 = ref.bbox
@@ -213,16 +213,27 @@ class Perception:
         )
 
     def _centre(
-        self, ref: RefinedRegion, outline: np.ndarray, image_size: tuple[int, int]
+        self,
+        ref: RefinedRegion,
+        outline: np.ndarray,
+        raw_bbox: tuple[int, int, int, int],
+        image_size: tuple[int, int],
     ) -> tuple[float, float]:
         """The region's centroid, or, for a round target, the centre of the circle its
         visible outline lies on (`outline`: the target-coloured pixels' own outline, which
         keeps the thin bands and edge pixels superpixels drop): a box's edge or corner, a
         ripple, a rock or the image border hiding part of it leaves that outline inside the
-        circle. Failing a circle, the centre of the disc a straight cut's uncut extent
-        implies."""
+        circle. Where that outline (bbox `raw_bbox`) reaches well beyond the refined region,
+        the target-coloured pixels hold a neighbour the superpixels cut away (a reddish
+        object touching the target), and the refined region's outline is fitted instead.
+        Failing a circle, the centre of the disc a straight cut's uncut extent implies."""
         if not self.model.round_target:
             return ref.center_px
+        x0, y0, x1, y1 = ref.bbox
+        pad = max(2.0, 0.2 * max(x1 - x0 + 1, y1 - y0 + 1))
+        r0, q0, r1, q1 = raw_bbox
+        if r0 < x0 - pad or q0 < y0 - pad or r1 > x1 + pad or q1 > y1 + pad:
+            outline = ref.outline_px
         arc = arc_circle(outline, image_size)
         if arc is not None:
             return arc.center_px
