@@ -109,9 +109,10 @@ class SimRig(Rig):
     yaw rad) of the body; joints: the initial joint state (rad, mm); sensor_noise: apply
     shot/read noise (quantisation always); vibration_rad: shake amplitude (None: the
     scene's ground decides); exposure_s: every frame's exposure time (s); realism: the
-    error profile (default ideal); noise_bank_seed: share the sensor's noise bank with the
-    process's other rigs of that seed (synth.sensor.shared_sensor_model); renderer: a
-    renderer session to draw with instead of making one (left open on close()).
+    error profile, or a preset's name or a profile file for `load_realism` (default
+    ideal); noise_bank_seed: share the sensor's noise bank with the process's other rigs
+    of that seed (synth.sensor.shared_sensor_model); renderer: a renderer session to draw
+    with instead of making one (left open on close()).
     """
 
     def __init__(
@@ -128,7 +129,7 @@ class SimRig(Rig):
         backend_options: dict | None = None,
         compiled: CompiledScene | None = None,
         exposure_s: float = DEFAULT_EXPOSURE_S,
-        realism: RealismProfile | None = None,
+        realism: RealismProfile | str | Path | None = None,
         noise_bank_seed: int | None = None,
         renderer: Backend | None = None,
     ):
@@ -148,7 +149,9 @@ class SimRig(Rig):
         self.seed = seed
         self.scene = compiled or compile_scene(load_scene(scene), seed)
         #: the error profile (synth.realism) and this unit's models of it
-        self.realism = realism or load_realism("ideal")
+        if realism is None or isinstance(realism, (str, Path)):
+            realism = load_realism(realism or "ideal")  # a preset's name or a profile file
+        self.realism = realism
         self._rt = RealismRuntime(self.realism, self.spec, resolution, seed, TICK_S)
         #: the kinematics the rig believes (nominal) and the one the renderer draws
         self.kinematics = self._rt.errors.nominal_kinematics

@@ -328,7 +328,10 @@ def _convex_entry(geo: _TargetGeometry, o: np.ndarray, d: np.ndarray) -> np.ndar
     """Distance along each unit ray to where it enters the convex target (the largest of
     its crossings of the face planes the camera is outside of). The rays pass through the
     silhouette, so they hit it; one through a pixel centre on the hull's very edge may
-    graze past by rounding, and gets the nearest point of the mesh's edge instead."""
+    graze past by rounding, or run almost parallel to a face plane whose crossing then lies
+    absurdly far (a million metres, which a terrain march then stepped along for minutes):
+    an entry beyond the target's bounding sphere is taken as the ray's nearest approach to
+    the target's centre instead."""
     num = geo.plane_c - geo.plane_n @ o  # n . (x - o) <= num inside
     outside = num < 0
     if not outside.any():
@@ -339,6 +342,10 @@ def _convex_entry(geo: _TargetGeometry, o: np.ndarray, d: np.ndarray) -> np.ndar
     nd = d.astype(np.float32) @ n.T.astype(np.float32)  # N x F; float32: um at 10 m
     nd += np.float32(1e-30)  # an exact -0.0 would give +inf
     t_in = (num.astype(np.float32)[None] / nd).max(axis=1).astype(np.float64)
+    centre = geo.vertices.mean(axis=0)
+    radius = float(np.linalg.norm(geo.vertices - centre, axis=1).max())
+    t_far = float(np.linalg.norm(centre - o)) + radius
+    t_in = np.where(t_in > t_far, np.clip(d @ (centre - o), 0.0, t_far), t_in)
     return np.where(t_in > 0, t_in, np.inf)
 
 

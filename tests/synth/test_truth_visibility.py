@@ -153,3 +153,36 @@ def test_visible_fraction_counts_the_image_border_and_occluders(flat_scene):
     buried = np.array([4.0, 0.0, -0.4])
     b = target_truth(flat_scene, buried, np.eye(4), _look(cam, buried, 0, 0), intr)
     assert not b.visible and b.visible_fraction == 0.0
+
+
+def test_a_ray_along_a_face_plane_enters_within_the_target(flat_scene):
+    """A ray through the silhouette that runs (almost) parallel to a face plane the camera
+    is outside of divides by ~0 there: its "entry" came out a million metres away, and the
+    terrain march then stepped along it for minutes (a realistic sand mission took 782 s).
+    Against a brute force: the entry is where the ray is nearest the mesh's vertices, and
+    every entry lies within the target's bounding sphere."""
+    from synth.truth import _convex_entry, _target_geometry
+
+    centre = np.array(target_rest_position(flat_scene, 4.0, 0.5))
+    geo = _target_geometry(flat_scene, centre)
+    o = np.array([0.2, 0.1, 0.5])
+    radius = float(np.linalg.norm(geo.vertices - centre, axis=1).max())
+    t_far = float(np.linalg.norm(centre - o)) + radius
+    outside = geo.plane_c - geo.plane_n @ o < 0
+    rays = []
+    for n, c in zip(geo.plane_n[outside], geo.plane_c[outside], strict=True):
+        foot = centre + n * (c - n @ centre)  # a point on the face plane near the target
+        d = foot - o
+        d -= n * (n @ d)  # exactly along the plane
+        rays.append(d / np.linalg.norm(d))
+    d = np.array(rays)
+    t = _convex_entry(geo, o, d)
+    hit = np.isfinite(t)
+    assert hit.sum() >= 0.9 * len(d)
+    assert t[hit].max() <= t_far + 1e-9
+    # brute force: the mesh's vertices nearest each ray lie along it at about the entry
+    p = geo.vertices - o
+    along = p @ d.T  # V x N
+    off = np.linalg.norm(p[:, :, None] - along[:, None, :] * d.T[None], axis=1)
+    t_near = along[np.argmin(off, axis=0), np.arange(len(d))]
+    assert np.abs(t[hit] - t_near[hit]).max() <= 2 * radius
