@@ -160,28 +160,34 @@ def _run_timed(cmd: list[str], env: dict) -> tuple[float, list[tuple[float, int]
 
 
 def bench_workers(resolution: str, count: int) -> dict:
-    """`chameleon dataset --workers 1` and `--workers 2` as fresh processes (wall time,
-    start-up included; one llvmpipe thread per worker, so one worker uses one core), and
-    the steady rate: samples per second between the first and the last progress line,
-    which leaves the start-up (imports, EGL, the first scene) out."""
+    """`chameleon dataset --workers 1` and `--workers 2` as fresh processes, each worker
+    one core's work (llvmpipe rasterising on the worker's thread, the writer inline):
+    wall time with start-up (imports, spawning the worker processes, EGL, the first
+    scene, the noise bank) and the steady rate between the first and the last progress
+    line (one per tenth of the set), which leaves the start-up out; `startup_s` is the
+    wall time the steady rate does not account for."""
     import resource
 
     root = Path(__file__).resolve().parents[1]
     code = "import sys; from cli.main import main; sys.exit(main(sys.argv[1:]))"
     tmp = Path(tempfile.mkdtemp(prefix="bench-workers-"))
     try:
-        walls, cpus, rates = {}, {}, {}
+        walls, cpus, rates, loads = {}, {}, {}, {}
         for k in (1, 2):
             cmd = [sys.executable, "-c", code, "dataset", "--resolution", resolution]
             cmd += ["--count", str(count), "--seed", "1", "--realism", "ideal"]
-            cmd += ["--workers", str(k), "--out", str(tmp / f"w{k}")]
-            env = {**os.environ, "PYTHONPATH": str(root), "LP_NUM_THREADS": "1"}
+            cmd += ["--preset", "draft", "--workers", str(k), "--out", str(tmp / f"w{k}")]
+            env = {**os.environ, "PYTHONPATH": str(root)}
+            env.pop("LP_NUM_THREADS", None)  # the worker's own setting
+            load0 = os.getloadavg()[0]
             r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             walls[k], marks = _run_timed(cmd, env)
             r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            loads[k] = [load0, os.getloadavg()[0]]
             cpus[k] = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
             (ta, na), (tb, nb) = marks[0], marks[-1]
             rates[k] = (nb - na) / (tb - ta) if tb > ta else None
+            shutil.rmtree(tmp / f"w{k}", ignore_errors=True)
         steady = rates[2] / rates[1] if rates[1] and rates[2] else None
         return {
             "resolution": resolution,
@@ -189,11 +195,24 @@ def bench_workers(resolution: str, count: int) -> dict:
             "one_worker_s": walls[1],
             "two_workers_s": walls[2],
             "speedup_2_vs_1": walls[1] / walls[2],
-            "steady_samples_per_s": {"one_worker": rates[1], "two_workers": rates[2]},
+            "samples_per_hour": {
+                "one_worker": 3600 * count / walls[1],
+                "two_workers": 3600 * count / walls[2],
+            },
+            "steady_samples_per_hour": {
+                "one_worker": rates[1] and 3600 * rates[1],
+                "two_workers": rates[2] and 3600 * rates[2],
+            },
             "steady_speedup_2_vs_1": steady,
+            "startup_s": {
+                "one_worker": rates[1] and walls[1] - count / rates[1],
+                "two_workers": rates[2] and walls[2] - count / rates[2],
+            },
             "one_worker_cpu_s": cpus[1],
             "two_workers_cpu_s": cpus[2],
             "one_worker_cores": cpus[1] / walls[1],
+            "two_workers_cores": cpus[2] / walls[2],
+            "load_average_1min": loads,
         }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -204,13 +223,25 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=12, help="pyrender samples")
     ap.add_argument("--blender-samples", type=int, default=2, help="Blender draft samples")
     ap.add_argument("--validation-samples", type=int, default=1, help="Blender validation")
-    ap.add_argument("--worker-samples", type=int, default=24, help="--workers 2 samples")
+    ap.add_argument(
+        "--worker-samples", type=int, default=400, help="samples of the --workers 1/2 runs"
+    )
     ap.add_argument("--resolution", default="640x480", help="pyrender resolution")
     ap.add_argument("--blender-resolution", default="320x240")
     ap.add_argument("--skip-blender", action="store_true")
+    ap.add_argument(
+        "--workers-only", action="store_true", help="only the --workers 1 vs 2 comparison"
+    )
     a = ap.parse_args()
     load0 = os.getloadavg()[0]
-    res: dict = {"pyrender": bench_backend("pyrender", "draft", a.resolution, a.samples)}
+    res: dict = {}
+    if a.workers_only:
+        res["workers"] = bench_workers(a.resolution, a.worker_samples)
+        res["workers_speedup"] = res["workers"]["speedup_2_vs_1"]
+        res["load_average_1min"] = [load0, os.getloadavg()[0]]
+        print(json.dumps({"dataset": res}, indent=1, allow_nan=False))
+        return
+    res["pyrender"] = bench_backend("pyrender", "draft", a.resolution, a.samples)
     if not a.skip_blender:
         res["blender_draft"] = bench_backend(
             "blender", "draft", a.blender_resolution, a.blender_samples
@@ -219,6 +250,7 @@ def main() -> None:
             "blender", "validation", a.blender_resolution, a.validation_samples
         )
     res["workers"] = bench_workers(a.resolution, a.worker_samples)
+    res["workers_speedup"] = res["workers"]["speedup_2_vs_1"]
     # a shared machine: how busy it was (1-minute load average, start and end)
     res["load_average_1min"] = [load0, os.getloadavg()[0]]
     print(json.dumps({"dataset": res}, indent=1, allow_nan=False))

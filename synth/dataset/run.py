@@ -102,8 +102,6 @@ _WORKER: SampleWorker | None = None
 
 def _init_process(job: Job) -> None:
     global _WORKER
-    if job.threads:
-        os.environ["LP_NUM_THREADS"] = str(job.threads)  # llvmpipe, before EGL starts
     _WORKER = SampleWorker(job)
 
 

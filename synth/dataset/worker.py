@@ -48,7 +48,8 @@ class Job:
     rig: str | None
     config: dict = field(hash=False)
     count: int = 0
-    #: renderer threads per worker (0: the renderer's default, all cores)
+    #: Blender's render threads per worker (0: all cores); a pyrender worker always
+    #: renders on its own thread (`renderer_on_own_thread`)
     threads: int = 0
 
 
@@ -108,6 +109,16 @@ def keep_freed_memory() -> None:
     mallopt(M_TRIM_THRESHOLD, 1 << 30)  # give back only when 1 GB lies free at the top
 
 
+def renderer_on_own_thread() -> None:
+    """Have Mesa's llvmpipe rasterise on the thread that draws (``LP_NUM_THREADS=0``)
+    instead of its own rasteriser threads, so that a pyrender worker is one core's work
+    and K workers scale with K cores (with its threads one worker kept ~1.4 cores busy and
+    two on 2 cores made 1.3x one). Read once, when EGL first starts in the process, so it
+    must run before that; a value already in the environment is kept. The pixels are the
+    same either way (llvmpipe's tiles do not depend on the thread count)."""
+    os.environ.setdefault("LP_NUM_THREADS", "0")
+
+
 class SampleWorker:
     """Makes samples of one job, keeping one renderer session for all of them (pyrender
     hands its OpenGL context from one scene variant to the next; Blender keeps its one
@@ -118,6 +129,8 @@ class SampleWorker:
         from synth.scene import load_scene
 
         keep_freed_memory()
+        if job.backend == "pyrender":
+            renderer_on_own_thread()
         self.job = job
         self.out = Path(job.out)
         self.spec = RigSpec.load(job.rig)
@@ -173,10 +186,15 @@ class SampleWorker:
         return self.make_many([i])[0]
 
     def make_many(self, indices, on_done=None) -> list[dict[str, Any]]:
-        """Render and write the samples `indices` (those that exist are skipped), each
-        written by a background thread while the next one renders (at most two waiting);
-        returns their summaries (with the seconds spent, which never go to disk), calling
-        `on_done(summary)` as each is written."""
+        """Render and write the samples `indices` (those that exist are skipped); returns
+        their summaries (with the seconds spent, which never go to disk), calling
+        `on_done(summary)` as each is on disk.
+
+        A worker is one core's work: it renders, encodes and hashes on its own thread
+        (llvmpipe rasterises inline, see `renderer_on_own_thread`); only a sample's
+        commit (write, fsync, rename: waiting on the disk, next to no CPU) goes to a
+        background thread while the next sample renders, at most two waiting. So K
+        workers keep K cores busy and no more."""
         from concurrent.futures import ThreadPoolExecutor
 
         results: list[dict[str, Any]] = []
@@ -188,16 +206,16 @@ class SampleWorker:
             if on_done is not None:
                 on_done(r)
 
-        with ThreadPoolExecutor(1, thread_name_prefix="sample-writer") as pool:
+        with ThreadPoolExecutor(1, thread_name_prefix="sample-commit") as pool:
             try:
                 for i in indices:
                     if (self.out / "samples" / sample_id(i) / "sample.json").is_file():
                         finish(_Done({"index": i, "skipped": True}))
                         continue
-                    rendered = self._render(i)
+                    encoded = self._encode(self._render(i))
                     while len(pending) >= 2:
                         finish(pending.pop(0))
-                    pending.append(pool.submit(self._write_rendered, rendered))
+                    pending.append(pool.submit(self._commit, encoded))
             finally:
                 while pending:
                     finish(pending.pop(0))
@@ -236,12 +254,13 @@ class SampleWorker:
             },
         }
 
-    def _write_rendered(self, r: dict[str, Any]) -> dict[str, Any]:
+    def _encode(self, r: dict[str, Any]) -> dict[str, Any]:
+        """The sample's files as bytes and its summary (the CPU part of writing)."""
         t0 = time.perf_counter()
-        doc = self._write(r)
+        blobs, doc = self._files(r)
         dt = time.perf_counter() - t0
         self.timings["write_s"] += dt
-        return {
+        summary = {
             "index": r["i"],
             "skipped": False,
             "scene": doc["scene"],
@@ -249,8 +268,16 @@ class SampleWorker:
             "visible": {s: bool(t.target.visible) for s, t in r["truth"].items()},
             "seconds": {**r["seconds"], "write": dt},
         }
+        return {"sid": doc["id"], "blobs": blobs, "summary": summary}
 
-    def _write(self, r: dict[str, Any]) -> dict:
+    def _commit(self, e: dict[str, Any]) -> dict[str, Any]:
+        """Put an encoded sample on disk (background thread); its summary."""
+        t0 = time.perf_counter()
+        _commit_sample(self.out / "samples", e["sid"], e["blobs"])
+        e["summary"]["seconds"]["commit"] = time.perf_counter() - t0
+        return e["summary"]
+
+    def _files(self, r: dict[str, Any]) -> tuple[dict[str, bytes], dict]:
         from synth.capture_io import capture_json, depth_to_png16, dumps_compact
         from synth.dataset.camera_info import camera_info_yaml
         from synth.dataset.coco import instance_annotations
@@ -300,8 +327,7 @@ class SampleWorker:
         blobs["sample.json"] = (
             json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n"
         ).encode()
-        _commit_sample(self.out / "samples", sid, blobs)
-        return doc
+        return blobs, doc
 
 
 def _png(img: np.ndarray) -> bytes:

@@ -30,10 +30,11 @@ def test_a_sample_is_a_capture_directory_as_write_capture_makes_it(tmp_path):
     w = SampleWorker(_job(tmp_path / "set"))
     try:
         r = w._render(0)
-        doc = w._write(r)
+        w._commit(w._encode(r))
     finally:
         w.close()
     sdir = tmp_path / "set" / "samples" / "000000"
+    doc = json.loads((sdir / "sample.json").read_text())
     ref = tmp_path / "ref"
     header = {
         k: json.loads((sdir / "capture.json").read_text())[k]
