@@ -7,7 +7,8 @@ shade), the robot's pose on the terrain, the target's place (near, far, in or ou
 partly occluded) and the rig's joints and zooms (tracking-like or search-like). The set:
 DIR/manifest.json, DIR/samples/<id>/ (the capture layout of `chameleon render` plus
 instance and semantic masks, ROS camera_info and sample.json), DIR/coco.json and
-DIR/recording.json (so `synth.replay.ReplayRig` and `chameleon perceive DIR` read it).
+DIR/recording.json (so `synth.replay.ReplayRig` and `chameleon perceive DIR` read it), and
+with --mcap an MCAP file per sequence (synth.dataset.sequence_mcap) in DIR/mcap/.
 Samples appear whole or not at all; the same command finishes a killed run.
 """
 
@@ -75,6 +76,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="where samples render (default: processes when --workers > 1, else serial)",
     )
     p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
+    p.add_argument(
+        "--mcap",
+        action="store_true",
+        help="also write an MCAP file (ROS 2 messages, Foxglove opens it) per sequence of "
+        "samples sharing a scene variant, into DIR/mcap/",
+    )
     p.add_argument("--force", action="store_true", help="replace a set made with another config")
     p.add_argument("--verify", metavar="DIR", default=None, help="check a set's checksums")
     p.add_argument("--out", default="renders/dataset", help="output directory")
@@ -149,6 +156,7 @@ def build_job(args: argparse.Namespace):
         config=config,
         count=args.count,
         threads=threads,
+        mcap=bool(args.mcap),
     )
     return job, executor
 

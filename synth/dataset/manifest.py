@@ -4,7 +4,8 @@
 run cut short, "complete" after), "fingerprint" (sha256 of the job: config, scenes, seed,
 backend, preset, resolution, realism, rig file), "job", "config", "versions" (product and
 dependencies), "counts", "categories", "files": {"relative/path": "sha256 hex"} for every
-file of every sample plus coco.json and recording.json (after a run cut short by Ctrl-C or
+file of every sample plus coco.json, recording.json and the MCAP files
+(synth.dataset.sequence_mcap) (after a run cut short by Ctrl-C or
 an error: of its whole samples only)}. A run into a folder whose manifest has another
 fingerprint is refused (unless forced); the count is not in the fingerprint, so a set
 can be extended.
@@ -22,8 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from hw.atomic_io import write_text_atomic
+from hw.spec import RigSpec
 from synth.dataset.coco import coco_document
 from synth.dataset.labels import CATEGORIES
+from synth.dataset.sequence_mcap import MCAP_DIR, finish_sequences, is_sequence_name
 from synth.dataset.worker import (
     SAMPLE_NAME,
     Job,
@@ -53,9 +56,10 @@ def _dumps(doc: Any) -> str:
 
 
 def job_identity(job: Job) -> dict[str, Any]:
-    """What makes a set: everything of the job but its folder, count and threads."""
+    """What makes a set: everything of the job but its folder, count, threads and
+    whether it writes MCAP files (a set can gain them later)."""
     d = asdict(job)
-    for k in ("out", "count", "threads"):
+    for k in ("out", "count", "threads", "mcap"):
         d.pop(k)
     d["scenes"] = list(d["scenes"])
     rig = job.rig
@@ -178,6 +182,8 @@ def finalize(out: Path, job: Job) -> dict[str, Any]:
         "captures": names,
     }
     write_text_atomic(out / "recording.json", _dumps(rec))
+    spec = RigSpec.load(job.rig)
+    files.update(finish_sequences(out, job.config, job.count, spec, write=job.mcap))
     files["coco.json"] = sha256_file(out / "coco.json")
     files["recording.json"] = sha256_file(out / "recording.json")
     counts = {
@@ -228,4 +234,13 @@ def verify(out: Path) -> list[str]:
                 derived = f.name in DERIVED_FILES
                 if rel not in files and not derived and man.get("status") == "complete":
                     problems.append(f"{rel}: not in the manifest")
+    mdir = out / MCAP_DIR
+    for p in sorted(mdir.iterdir()) if mdir.is_dir() and man.get("status") == "complete" else ():
+        if not is_sequence_name(p.name):
+            problems.append(f"{MCAP_DIR}/{p.name}: not a sequence (left by an interrupted run?)")
+            continue
+        for f in sorted(p.iterdir()) if p.is_dir() else ():
+            rel = f"{MCAP_DIR}/{p.name}/{f.name}"
+            if rel not in files:
+                problems.append(f"{rel}: not in the manifest")
     return problems

@@ -27,6 +27,7 @@ from synth.dataset.manifest import (
     write_manifest,
 )
 from synth.dataset.randomise import variant_of
+from synth.dataset.sequence_mcap import MCAP_DIR
 from synth.dataset.worker import (
     Job,
     SampleWorker,
@@ -67,6 +68,7 @@ def prepare(out: Path, job: Job, force: bool) -> set[int]:
                 "another --out, or --force to replace it"
             )
         shutil.rmtree(out / "samples", ignore_errors=True)
+        shutil.rmtree(out / MCAP_DIR, ignore_errors=True)
         for name in _SET_FILES:
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)

@@ -51,6 +51,8 @@ class Job:
     #: Blender's render threads per worker (0: all cores); a pyrender worker always
     #: renders on its own thread (`renderer_on_own_thread`)
     threads: int = 0
+    #: also write an MCAP file per sequence (synth.dataset.sequence_mcap) at the end
+    mcap: bool = False
 
 
 def sha256_file(path: Path) -> str:

@@ -200,6 +200,7 @@ def test_kill_9_then_the_same_command_finishes_the_set(dataset, small_config, tm
         "-c",
         "import sys; from cli.main import main; sys.exit(main(sys.argv[1:]))",
         *_args(small_config, count),
+        "--mcap",
         "--out",
         str(out),
     ]
@@ -221,9 +222,11 @@ def test_kill_9_then_the_same_command_finishes_the_set(dataset, small_config, tm
             names = set(json.loads((sdir / "sample.json").read_text())["files"])
             assert names | {"sample.json"} == {p.name for p in sdir.iterdir()}
 
-    assert main([*_args(small_config, count), "--out", str(out)]) == 0
+    assert main([*_args(small_config, count), "--mcap", "--out", str(out)]) == 0
     assert main(["dataset", "--verify", str(out)]) == 0
     assert sorted(p.name for p in (out / "samples").iterdir()) == [f"{i:06d}" for i in range(8)]
+    for name in ("000000-000001", "000002-000003", "000004-000005", "000006-000007"):
+        _check_sequence_mcap(out, name)
     done = _all_files(out)
     for rel, data in _all_files(dataset).items():
         if rel.startswith("samples/"):
@@ -258,6 +261,94 @@ def test_verify_reports_what_is_wrong(dataset, tmp_path, capsys):
     assert "samples/000001/right.png: checksum differs" in err
     assert "samples/000002/left_depth.png: missing" in err
     assert "2 problem(s)" in err
+
+
+def _mcap_messages(path: Path) -> list[tuple[str, str, int, object]]:
+    """(topic, schema name, log time ns, decoded message) of an MCAP file, read with the
+    `mcap` library and its ROS 2 decoder (not rosbags, which wrote it)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        return [
+            (ch.topic, schema.name, msg.log_time, ros)
+            for schema, ch, msg, ros in reader.iter_decoded_messages()
+        ]
+
+
+def _check_sequence_mcap(out: Path, name: str) -> None:
+    """Sequence `name` ("<first>-<last>") of the set at `out` against its samples: topics
+    and counts, each sample's images (pixels), CameraInfo (K and size as in its
+    camera_info YAML) and stamps (sample k of the sequence at k s plus its frames' offset
+    from its earliest frame), and the manifest's checksums of its files."""
+    from collections import Counter
+
+    first, last = (int(v) for v in name.split("-"))
+    n = last - first + 1
+    msgs = _mcap_messages(out / "mcap" / name / f"{name}.mcap")
+    counts = Counter(t for t, *_ in msgs)
+    assert counts == {
+        "/tf_static": 1,
+        "/tf": 2 * n,
+        "/joint_states": n,
+        **{f"/{s}/image/compressed": n for s in ("left", "right")},
+        **{f"/{s}/camera_info": n for s in ("left", "right")},
+    }
+    seen = Counter()
+    for topic, schema, t_ns, m in msgs:
+        if not topic.endswith(("image/compressed", "camera_info")):
+            continue
+        side = topic.split("/")[1]
+        k = round(t_ns / 1e9)  # frames of a sample lie within milliseconds of each other
+        sdir = out / "samples" / f"{first + k:06d}"
+        cams = json.loads((sdir / "capture.json").read_text())["cameras"]
+        stamps = {c: v.get("reported", {}).get("stamp_s", v["stamp_s"]) for c, v in cams.items()}
+        want_ns = round((k + stamps[side] - min(stamps.values())) * 1e9)
+        assert abs(t_ns - want_ns) <= 1, (topic, t_ns, want_ns)
+        assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == t_ns
+        assert m.header.frame_id == f"{side}_camera_optical"
+        if schema == "sensor_msgs/msg/CompressedImage":
+            assert m.format == "png"
+            img = cv2.imdecode(np.frombuffer(bytes(m.data), np.uint8), cv2.IMREAD_UNCHANGED)
+            assert np.array_equal(img, _png(sdir / f"{side}.png"))
+        else:
+            info = yaml.safe_load((sdir / f"{side}_camera_info.yaml").read_text())
+            assert (m.width, m.height) == (info["image_width"], info["image_height"])
+            assert list(m.k) == info["camera_matrix"]["data"]
+            assert list(m.d) == info["distortion_coefficients"]["data"]
+        seen[k] += 1
+    assert sorted(seen) == list(range(n)) and set(seen.values()) == {4}
+    man = json.loads((out / "manifest.json").read_text())
+    for f in (out / "mcap" / name).iterdir():
+        rel = f"mcap/{name}/{f.name}"
+        assert man["files"][rel] == hashlib.sha256(f.read_bytes()).hexdigest(), rel
+
+
+def test_mcap_per_sequence_reads_back_with_the_mcap_library(small_config, tmp_path):
+    out = tmp_path / "m"
+
+    def args(count):
+        return [*_args(small_config, count), "--realism", "realistic", "--out", str(out)]
+
+    assert main([*args(5), "--mcap"]) == 0
+    names = sorted(p.name for p in (out / "mcap").iterdir())
+    # small_config: two samples a scene variant, so a sequence of two (the last of one)
+    assert names == ["000000-000001", "000002-000003", "000004-000004"]
+    for name in names:
+        _check_sequence_mcap(out, name)
+    assert main(["dataset", "--verify", str(out)]) == 0
+    # a sequence cut short by a kill and the old last sequence of an extended set go; a
+    # rerun without --mcap keeps the MCAP files and their checksums
+    (out / "mcap" / ".tmp-dead0000" / "000004-000004").mkdir(parents=True)
+    assert main([*args(6), "--mcap"]) == 0
+    names = sorted(p.name for p in (out / "mcap").iterdir())
+    assert names == ["000000-000001", "000002-000003", "000004-000005"]
+    _check_sequence_mcap(out, "000004-000005")
+    assert main(args(6)) == 0
+    assert main(["dataset", "--verify", str(out)]) == 0
+    (out / "mcap" / "stray.txt").write_text("x")
+    assert main(["dataset", "--verify", str(out)]) == 1
 
 
 @pytest.mark.parametrize(
