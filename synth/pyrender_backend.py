@@ -204,10 +204,17 @@ def _attach(fb: int, color_rb: int, depth_rb: int) -> None:
 
 def _linear_depth(d_window: np.ndarray, znear: float, zfar: float) -> np.ndarray:
     """Window depth in [0, 1] -> distance along the optical axis (m); inf where cleared."""
-    ndc = 2.0 * d_window.astype(np.float64) - 1.0
-    z = (2.0 * znear * zfar) / (zfar + znear - ndc * (zfar - znear))
-    z[d_window >= 1.0] = np.inf
-    return z.astype(np.float32)
+    # in place, operation for operation (2nf / ((f + n) - (2d - 1)(f - n))): the same
+    # float64 values as the plain expression without its four temporaries (~2x faster)
+    z = d_window.astype(np.float64)
+    z *= 2.0
+    z -= 1.0
+    z *= zfar - znear
+    np.subtract(zfar + znear, z, out=z)
+    np.divide(2.0 * znear * zfar, z, out=z)
+    out = z.astype(np.float32)
+    out[d_window >= 1.0] = np.inf
+    return out
 
 
 class _Offscreen(pyrender.OffscreenRenderer):

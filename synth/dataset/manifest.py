@@ -48,6 +48,7 @@ _PACKAGES = (
     "trimesh",
     "pyrender",
     "PyOpenGL",
+    "zlib-ng",
 )
 
 
