@@ -214,10 +214,18 @@ class SensorModel:
                 else (rng.standard_normal(e.shape, dtype=np.float32))
             )
             np.maximum(e, 0, out=e)
-            e += np.sqrt(e + self._read_var) * z
+            # e += sqrt(e + read_var) * z, in place (the same float32 operations)
+            shot = e + self._read_var
+            np.sqrt(shot, out=shot)
+            shot *= z
+            e += shot
         if self._well_clips:
             np.minimum(e, self._well_sum, out=e)
-        return np.clip(e * self._to_code + 0.5, 0, self.levels).astype(np.uint16)
+        # clip(e * to_code + 0.5, 0, levels), in place
+        e *= self._to_code
+        e += np.float32(0.5)
+        np.clip(e, 0, self.levels, out=e)
+        return e.astype(np.uint16)
 
     def apply(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """HxWx3 float linear radiance -> HxWx3 uint8 sRGB image. Draws from `rng`."""
