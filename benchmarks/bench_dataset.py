@@ -11,21 +11,25 @@ weighs on both alike. Prints one JSON document:
 
     {"dataset": {"pyrender": {"samples_per_hour_per_core": ., "overhead": ., ...},
                  "blender_draft": {...}, "blender_validation": {...},
-                 "workers": {"speedup_2_vs_1": ., ...}}}
+                 "workers": {"speedup_2_vs_1": ., ...}, "workers_speedup": .}}
 
 `overhead` is (writer time - bare render time) / bare render time per sample with the
 scene builds (one per variant of `views_per_variant` samples: pyrender re-bakes its
 lighting, Blender rebuilds its scene) counted as the writer's; `overhead_per_view` leaves
-them out (what a sample costs once its variant is built). "per core" divides by the cores
-this process may use (llvmpipe and Cycles use them all).
+them out (what a sample costs once its variant is built). "per core": a pyrender worker
+is one core's work (llvmpipe rasterises on its thread); Cycles uses every core this process
+may use, so Blender's rate is divided by them.
 
 On a shared machine wall time swings with the other jobs' load, so each figure also comes
-as CPU time (`cpu_*`: the seconds of every thread of the process, llvmpipe's and the
-writer's included), which the load inflates far less: `overhead_cpu` is the overhead
-of the CPU seconds per sample. For --workers the CPU seconds of the worker processes come
-with the wall times, and `one_worker_cores` (one worker's CPU seconds per wall second) says
-how much of the 2 cores one worker already keeps busy; `steady_speedup_2_vs_1` compares the
-rates between the first and last progress lines, without the start-up of the processes.
+as CPU time (`cpu_*`: the seconds of every thread of the process), which the load inflates
+far less: `overhead_cpu` is the overhead of the CPU seconds per sample, and
+`cpu_split_ms_per_sample` the worker thread's CPU by part (scene builds, bare renderer,
+simulated rig and truth, camera PNGs, other PNGs, the rest of writing) beside the bare
+renderer's. For --workers (`--workers-only` runs just that) the CPU seconds of the worker
+processes come with the wall times, and `one_worker_cores` (CPU seconds per wall second)
+says how much of the 2 cores one worker keeps busy; `steady_speedup_2_vs_1` compares the
+rates between the first and last progress lines, without the start-up of the processes;
+`workers_speedup` is the speed-up with start-up, each with the load average around it.
 """
 
 from __future__ import annotations
@@ -62,7 +66,8 @@ def _job(out, backend, preset, resolution, count, threads=0):
 
 
 def _bare_render_s(out: Path, job, worker, i: int) -> float:
-    """Seconds the bare renderer takes for sample i's camera views (radiance only)."""
+    """Seconds the bare renderer takes for sample i's camera views (radiance only): wall
+    and this thread's CPU (llvmpipe rasterises on it)."""
     import numpy as np
 
     from hw.optics import intrinsics_for
@@ -71,14 +76,15 @@ def _bare_render_s(out: Path, job, worker, i: int) -> float:
 
     cap = json.loads((out / "samples" / f"{i:06d}" / "capture.json").read_text())
     T_target = make_T(t=np.array(cap["target"]["position_world_m"]))
-    total = 0.0
+    total = cpu = 0.0
     for c in cap["cameras"].values():
         intr = intrinsics_for(worker.spec, c["focal_mm"], job.resolution)
         view = RenderView(np.array(c["T_world_cam"]), intr, T_target)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         worker._backend.render(view)
         total += time.perf_counter() - t0
-    return total
+        cpu += time.thread_time() - c0
+    return total, cpu
 
 
 def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dict:
@@ -88,13 +94,13 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dic
     from synth.dataset.run import prepare
     from synth.dataset.worker import SampleWorker
 
-    cores = len(os.sched_getaffinity(0))
+    cores = len(os.sched_getaffinity(0)) if backend == "blender" else 1
     tmp = Path(tempfile.mkdtemp(prefix="bench-dataset-"))
     try:
         job = _job(tmp / "set", backend, preset, resolution, count)
         prepare(tmp / "set", job, force=False)
         w = SampleWorker(job)
-        made = bare = made_cpu = bare_cpu = 0.0
+        made = bare = made_cpu = bare_cpu = bare_thread = 0.0
         split = {"scene": 0.0, "render": 0.0, "sim_truth": 0.0, "write": 0.0}
         try:
             for i in range(count):
@@ -105,7 +111,9 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dic
                 for k in split:
                     split[k] += r["seconds"][k]
                 c0 = time.process_time()
-                bare += _bare_render_s(tmp / "set", job, w, i)
+                wall, thread = _bare_render_s(tmp / "set", job, w, i)
+                bare += wall
+                bare_thread += thread
                 bare_cpu += time.process_time() - c0
         finally:
             w.close()
@@ -127,6 +135,13 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dic
             "cpu_s_per_sample": cpu_per,
             "bare_render_cpu_s_per_sample": bare_cpu_per,
             "overhead_cpu": (cpu_per - bare_cpu_per) / bare_cpu_per,
+            # CPU ms a sample of the worker's thread, by part (SampleWorker.cpu_s), and
+            # of the bare renderer on the same thread
+            "cpu_split_ms_per_sample": {
+                **{k: 1e3 * v / count for k, v in w.cpu_s.items()},
+                "total": 1e3 * sum(w.cpu_s.values()) / count,
+                "bare_render": 1e3 * bare_thread / count,
+            },
             "split_s_per_sample": {
                 "scene_build": split["scene"] / count,
                 "render": split["render"] / count,

@@ -21,14 +21,16 @@ class SessionBackend(Backend):
         self.name = inner.name
         self.instances: dict[bytes, np.ndarray] = {}
         self.render_s = 0.0  # time spent in the bare renderer
+        self.render_cpu_s = 0.0  # CPU time of this thread in it (llvmpipe rasterises here)
 
     def render(self, view: RenderView) -> RenderOutput:
         import time
         from dataclasses import replace
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         out = self.inner.render(replace(view, want_instances=True))
         self.render_s += time.perf_counter() - t0
+        self.render_cpu_s += time.thread_time() - c0
         self.instances[np.asarray(view.T_world_cam, float).tobytes()] = out.instance_ids
         return out
 

@@ -121,6 +121,9 @@ def renderer_on_own_thread() -> None:
     os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
+CPU_PARTS = ("scene", "render", "sim_truth", "camera_png", "other_png", "write_rest")
+
+
 class SampleWorker:
     """Makes samples of one job, keeping one renderer session for all of them (pyrender
     hands its OpenGL context from one scene variant to the next; Blender keeps its one
@@ -143,6 +146,13 @@ class SampleWorker:
         self._legend: list[dict] = []
         self._backend = None
         self.timings = {"scene_s": 0.0, "render_s": 0.0, "sim_truth_s": 0.0, "write_s": 0.0}
+        #: CPU seconds of the worker's thread by part (what a shared machine's load
+        #: inflates least): the scene variant builds, the bare renderer (read-backs
+        #: included), the simulated rig and truth (sensor model, joints, target truth),
+        #: the camera PNGs, the other PNGs, the rest of writing (annotations, JSON, YAML,
+        #: hashes)
+        self.cpu_s = dict.fromkeys(CPU_PARTS, 0.0)
+        self._png_cpu_s = 0.0
 
     # -- the renderer session ----------------------------------------------------------
 
@@ -228,15 +238,18 @@ class SampleWorker:
         from synth.dataset.rig_access import SessionBackend, capture_sample, make_rig
 
         job = self.job
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         self._use_variant(variant_of(job.config, i))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         view = draw_view(job.config, self.spec, job.resolution, self._compiled, job.seed, i)
         session = SessionBackend(self._backend)
         target_at = self._compiled.with_target_at(view.target_position_m)
         rig = make_rig(job, self.spec, target_at, view, session)
         frames, truth, ids = capture_sample(rig, session)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.thread_time()
+        self.cpu_s["scene"] += c1 - c0
+        self.cpu_s["render"] += session.render_cpu_s
+        self.cpu_s["sim_truth"] += (c2 - c1) - session.render_cpu_s
         self.timings["scene_s"] += t1 - t0
         self.timings["render_s"] += session.render_s
         self.timings["sim_truth_s"] += (t2 - t1) - session.render_s
@@ -258,10 +271,11 @@ class SampleWorker:
 
     def _encode(self, r: dict[str, Any]) -> dict[str, Any]:
         """The sample's files as bytes and its summary (the CPU part of writing)."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         blobs, doc = self._files(r)
         dt = time.perf_counter() - t0
         self.timings["write_s"] += dt
+        self.cpu_s["write_rest"] += time.thread_time() - c0 - self._png_cpu_s
         summary = {
             "index": r["i"],
             "skipped": False,
@@ -302,14 +316,24 @@ class SampleWorker:
         # of a sample's files reach the disk in one batch of parallel fsyncs
         blobs: dict[str, bytes] = {}
         annotations = {}
+        self._png_cpu_s = 0.0
+
+        def png(img: np.ndarray, part: str = "other_png") -> bytes:
+            c0 = time.thread_time()
+            data = _png(img)
+            dt = time.thread_time() - c0
+            self.cpu_s[part] += dt
+            self._png_cpu_s += dt
+            return data
+
         for side, f in frames.items():
             ft = truth[side]
             inst = ids[side].astype(np.uint8)
-            blobs[f"{side}.png"] = _png(f.image)
-            blobs[f"{side}_mask.png"] = _png(ft.mask.astype(np.uint8) * 255)
-            blobs[f"{side}_depth.png"] = _png(depth_to_png16(ft.depth_m))
-            blobs[f"{side}_instances.png"] = _png(inst)
-            blobs[f"{side}_semantic.png"] = _png(semantic_from_instances(inst, legend))
+            blobs[f"{side}.png"] = png(f.image, "camera_png")
+            blobs[f"{side}_mask.png"] = png(ft.mask.astype(np.uint8) * 255)
+            blobs[f"{side}_depth.png"] = png(depth_to_png16(ft.depth_m))
+            blobs[f"{side}_instances.png"] = png(inst)
+            blobs[f"{side}_semantic.png"] = png(semantic_from_instances(inst, legend))
             info = camera_info_yaml(f.intrinsics, f"{side}_camera")
             blobs[f"{side}_camera_info.yaml"] = info.encode()
             annotations[side] = instance_annotations(ids[side], legend)
