@@ -71,8 +71,12 @@ def _truth_from_json(d: dict[str, Any]) -> TargetTruth:
 
 def depth_to_png16(depth_m: np.ndarray) -> np.ndarray:
     """Metres (inf = nothing) -> uint16 millimetres (0 = nothing, saturating at 65535)."""
-    d = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0.0)
-    return np.clip(d, 0, 65535).astype(np.uint16)
+    # where(isfinite, round(d * 1000), 0) clipped to 0..65535, in place (the same values)
+    d = np.multiply(depth_m, 1000.0, dtype=np.result_type(depth_m, np.float32))
+    np.round(d, out=d)
+    d[~np.isfinite(d)] = 0.0
+    np.clip(d, 0, 65535, out=d)
+    return d.astype(np.uint16)
 
 
 def png16_to_depth(png: np.ndarray) -> np.ndarray:
