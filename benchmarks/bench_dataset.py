@@ -87,9 +87,12 @@ def _bare_render_s(out: Path, job, worker, i: int) -> float:
     return total, cpu
 
 
-def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dict:
+def bench_backend(backend: str, preset: str, resolution: str, count: int, warmup: int = 0) -> dict:
     """The writer and the bare renderer interleaved sample by sample on one warm renderer
-    session, so that the load of a shared machine weighs on both alike."""
+    session, so that the load of a shared machine weighs on both alike. The first `warmup`
+    samples (the process's start-up: imports, EGL and shaders, the noise bank, ~0.5 s with
+    pyrender, which 24 samples would share as ~20 ms each) are made first and reported
+    apart, as `warmup_s`."""
     from synth.dataset.manifest import finalize
     from synth.dataset.run import prepare
     from synth.dataset.worker import SampleWorker
@@ -97,13 +100,19 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dic
     cores = len(os.sched_getaffinity(0)) if backend == "blender" else 1
     tmp = Path(tempfile.mkdtemp(prefix="bench-dataset-"))
     try:
-        job = _job(tmp / "set", backend, preset, resolution, count)
+        job = _job(tmp / "set", backend, preset, resolution, warmup + count)
         prepare(tmp / "set", job, force=False)
         w = SampleWorker(job)
         made = bare = made_cpu = bare_cpu = bare_thread = 0.0
         split = {"scene": 0.0, "render": 0.0, "sim_truth": 0.0, "write": 0.0}
         try:
-            for i in range(count):
+            t0 = time.perf_counter()
+            for i in range(warmup):
+                w.make(i)
+                _bare_render_s(tmp / "set", job, w, i)
+            warmup_s = time.perf_counter() - t0
+            w.cpu_s = dict.fromkeys(w.cpu_s, 0.0)
+            for i in range(warmup, warmup + count):
                 t0, c0 = time.perf_counter(), time.process_time()
                 r = w.make(i)  # waits for its own write
                 made += time.perf_counter() - t0
@@ -126,6 +135,8 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int) -> dic
         return {
             "resolution": resolution,
             "samples": count,
+            "warmup_samples": warmup,
+            "warmup_s": warmup_s,
             "cores": cores,
             "samples_per_hour_per_core": 3600.0 / per / cores,
             "seconds_per_sample": per,
@@ -247,6 +258,7 @@ def main() -> None:
     ap.add_argument(
         "--workers-only", action="store_true", help="only the --workers 1 vs 2 comparison"
     )
+    ap.add_argument("--skip-workers", action="store_true", help="no --workers 1 vs 2 runs")
     a = ap.parse_args()
     load0 = os.getloadavg()[0]
     res: dict = {}
@@ -256,7 +268,7 @@ def main() -> None:
         res["load_average_1min"] = [load0, os.getloadavg()[0]]
         print(json.dumps({"dataset": res}, indent=1, allow_nan=False))
         return
-    res["pyrender"] = bench_backend("pyrender", "draft", a.resolution, a.samples)
+    res["pyrender"] = bench_backend("pyrender", "draft", a.resolution, a.samples, warmup=1)
     if not a.skip_blender:
         res["blender_draft"] = bench_backend(
             "blender", "draft", a.blender_resolution, a.blender_samples
@@ -264,8 +276,9 @@ def main() -> None:
         res["blender_validation"] = bench_backend(
             "blender", "validation", a.blender_resolution, a.validation_samples
         )
-    res["workers"] = bench_workers(a.resolution, a.worker_samples)
-    res["workers_speedup"] = res["workers"]["speedup_2_vs_1"]
+    if not a.skip_workers:
+        res["workers"] = bench_workers(a.resolution, a.worker_samples)
+        res["workers_speedup"] = res["workers"]["speedup_2_vs_1"]
     # a shared machine: how busy it was (1-minute load average, start and end)
     res["load_average_1min"] = [load0, os.getloadavg()[0]]
     print(json.dumps({"dataset": res}, indent=1, allow_nan=False))
