@@ -14,10 +14,12 @@ import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 from hw.transforms import make_T, rot_z
 from synth.compiled import (
@@ -378,7 +380,16 @@ def _skirt_mesh(hf: Heightfield, t: TerrainDef) -> MeshPart:
     return MeshPart("skirt", V, F, N, albedo, "ground")
 
 
+def _trimesh():
+    """trimesh, imported when a scene is first compiled (~0.4 s with scipy's parts): a
+    process that only reads scene files (the dataset's parent, say) never pays it."""
+    import trimesh
+
+    return trimesh
+
+
 def _shape_mesh(shape: str, size_m: float) -> trimesh.Trimesh:
+    trimesh = _trimesh()
     if shape == "sphere":
         return trimesh.creation.icosphere(subdivisions=3, radius=size_m / 2)
     if shape == "box":
@@ -420,7 +431,7 @@ def _ground_position(hf: Heightfield, obj: ObjectDef) -> tuple[float, float, flo
 def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     """Vertices and faces of trimesh's unit icosphere, made once (read-only): a dataset
     builds a scene per variant, each with a dozen rocks."""
-    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    m = _trimesh().creation.icosphere(subdivisions=subdivisions, radius=1.0)
     v, f = np.array(m.vertices, float), np.array(m.faces, np.int64)
     v.flags.writeable = f.flags.writeable = False
     return v, f
@@ -441,7 +452,7 @@ def _rocks(hf: Heightfield, r: RocksDef, keep_clear: list[np.ndarray], seed: int
         v, faces = _unit_icosphere(2)
         bump = 1 + 0.25 * np.sin(v @ rng.normal(size=3) * 2.5 + rng.uniform(0, 6))
         scale = np.array([1.0, rng.uniform(0.7, 1.1), rng.uniform(0.45, 0.8)]) * rad
-        m = trimesh.Trimesh(v * bump[:, None] * scale, faces, process=False)
+        m = _trimesh().Trimesh(v * bump[:, None] * scale, faces, process=False)
         z = float(hf.height_at(x, y)) + 0.25 * scale[2]
         yaw = rng.uniform(0, 2 * math.pi)
         m.vertices = m.vertices @ rot_z(yaw).T
