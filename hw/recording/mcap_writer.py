@@ -161,8 +161,11 @@ class McapWriter:
         intrinsics: Intrinsics,
         binning: int = 1,
         frame_id: str | None = None,
+        encoded: bytes | None = None,
     ) -> None:
-        """One frame: CompressedImage and its CameraInfo, same stamp and frame_id."""
+        """One frame: CompressedImage and its CameraInfo, same stamp and frame_id.
+        `encoded`: the image already encoded in this writer's format (a file of exactly
+        these pixels, e.g. a capture's PNG), stored as it is instead of encoding again."""
         import cv2
 
         img = np.asarray(image_rgb)
@@ -176,17 +179,26 @@ class McapWriter:
         stamp = stamp_ns(stamp_s)
         frame_id = frame_id or optical_frame_id(camera)
         T = self.ts.types
-        if self.image_format == "jpeg":
-            ok, buf = cv2.imencode(
-                ".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality]
-            )
+        if encoded is not None:
+            magic = b"\x89PNG" if self.image_format == "png" else b"\xff\xd8"
+            if not bytes(encoded[:4]).startswith(magic):
+                raise ValueError(f"{camera}: the encoded image is not {self.image_format}")
+            data = np.frombuffer(encoded, np.uint8)
         else:
-            ok, buf = cv2.imencode(".png", img[:, :, ::-1])
-        if not ok:
-            raise ValueError(f"{camera}: OpenCV could not encode the image as {self.image_format}")
+            if self.image_format == "jpeg":
+                ok, buf = cv2.imencode(
+                    ".jpg", img[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality]
+                )
+            else:
+                ok, buf = cv2.imencode(".png", img[:, :, ::-1])
+            if not ok:
+                raise ValueError(
+                    f"{camera}: OpenCV could not encode the image as {self.image_format}"
+                )
+            data = np.frombuffer(buf.tobytes(), np.uint8)
         header = self._header(stamp, frame_id)
         msg = T["sensor_msgs/msg/CompressedImage"](
-            header=header, format=self.image_format, data=np.frombuffer(buf.tobytes(), np.uint8)
+            header=header, format=self.image_format, data=data
         )
         self._write(image_topic(camera), "sensor_msgs/msg/CompressedImage", stamp, msg)
         f = camera_info_fields(intrinsics, binning=binning)

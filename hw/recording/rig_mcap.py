@@ -35,11 +35,15 @@ class RigMcap:
             self.writer.write_transforms(stamp_s, static_transforms(self.kin, self.sides), True)
             self._static_written = True
 
-    def write_frames(self, frames: Mapping[str, Frame]) -> None:
-        """Each frame's image, camera info and transforms, at the frame's stamp."""
+    def write_frames(
+        self, frames: Mapping[str, Frame], encoded: Mapping[str, bytes] | None = None
+    ) -> None:
+        """Each frame's image, camera info and transforms, at the frame's stamp;
+        `encoded`: by camera, the image already in the writer's format (McapWriter)."""
         for camera, f in frames.items():
             self._static(f.stamp_s)
-            self.writer.write_image(camera, f.stamp_s, f.image, f.intrinsics)
+            data = None if encoded is None else encoded.get(camera)
+            self.writer.write_image(camera, f.stamp_s, f.image, f.intrinsics, encoded=data)
             tfs = joint_transforms(self.kin, f.joints, self.sides)
             tfs.insert(0, pose_transform(f.T_world_robot))
             self.writer.write_transforms(f.stamp_s, tfs)

@@ -5,7 +5,7 @@ A *sequence* is the samples of one scene variant: ``views_per_variant`` consecut
 (sample ids) is the rosbag2 directory ``DIR/mcap/<first>-<last>/`` (``metadata.yaml`` and
 ``<first>-<last>.mcap``), written by `chameleon record`'s writer (hw.recording: McapWriter,
 RigMcap) with its topics and ROS 2 message types: per sample and camera
-``/<camera>/image/compressed`` (CompressedImage, PNG: the sample's pixels exactly) and
+``/<camera>/image/compressed`` (CompressedImage, PNG: the sample's ``<camera>.png`` file) and
 ``/<camera>/camera_info`` (CameraInfo, the sample's ``<camera>_camera_info.yaml``), ``/tf``
 (the pose estimate and the joints the frame carries), and once per sample
 ``/joint_states`` (the left frame's joints); ``/tf_static`` once.
@@ -81,7 +81,9 @@ def write_sequence(out: Path, name: str, indices: list[int], spec) -> Path:
                     side: dataclasses.replace(f, stamp_s=t0 + f.stamp_s)
                     for side, f in cap.frames.items()
                 }
-                rig.write_frames(frames)
+                sdir = out / "samples" / sample_id(i)
+                pngs = {side: (sdir / f"{side}.png").read_bytes() for side in frames}
+                rig.write_frames(frames, encoded=pngs)  # the sample's own PNG files
                 first = next(iter(frames.values()))
                 rig.write_joints(first.stamp_s, first.joints)
         for p in bag.iterdir():

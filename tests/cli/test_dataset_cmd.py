@@ -310,6 +310,7 @@ def _check_sequence_mcap(out: Path, name: str) -> None:
         assert m.header.frame_id == f"{side}_camera_optical"
         if schema == "sensor_msgs/msg/CompressedImage":
             assert m.format == "png"
+            assert bytes(m.data) == (sdir / f"{side}.png").read_bytes()
             img = cv2.imdecode(np.frombuffer(bytes(m.data), np.uint8), cv2.IMREAD_UNCHANGED)
             assert np.array_equal(img, _png(sdir / f"{side}.png"))
         else:
