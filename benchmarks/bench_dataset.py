@@ -25,11 +25,12 @@ as CPU time (`cpu_*`: the seconds of every thread of the process), which the loa
 far less: `overhead_cpu` is the overhead of the CPU seconds per sample, and
 `cpu_split_ms_per_sample` the worker thread's CPU by part (scene builds, bare renderer,
 simulated rig and truth, camera PNGs, other PNGs, the rest of writing) beside the bare
-renderer's. For --workers (`--workers-only` runs just that) the CPU seconds of the worker
-processes come with the wall times, and `one_worker_cores` (CPU seconds per wall second)
-says how much of the 2 cores one worker keeps busy; `steady_speedup_2_vs_1` compares the
-rates between the first and last progress lines, without the start-up of the processes;
-`workers_speedup` is the speed-up with start-up, each with the load average around it.
+renderer's (with pyrender; Cycles renders in threads of its own, which it misses). For
+--workers (`--workers-only` runs just that) the CPU seconds of the worker processes come
+with the wall times, and `one_worker_cores` (CPU seconds per wall second) says how much of
+the 2 cores one worker keeps busy; `steady_speedup_2_vs_1` compares the rates between the
+first and last progress lines, without the start-up of the processes; `workers_speedup` is
+the speed-up with start-up, each with the load average around it.
 """
 
 from __future__ import annotations
