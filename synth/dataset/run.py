@@ -107,16 +107,26 @@ def _init_process(job: Job) -> None:
     _WORKER = SampleWorker(job)
 
 
+def _make_unit(w: SampleWorker, unit: list[int], on_done=None) -> list[dict]:
+    """The samples of one scene variant, then (with --mcap) its sequence's MCAP file."""
+    out = w.make_many(unit, on_done)
+    if w.job.mcap and unit:
+        from synth.dataset.sequence_mcap import write_sequence_of
+
+        write_sequence_of(w.out, w.job.config, w.job.count, unit[0], w.spec)
+    return out
+
+
 def _process_unit(unit: list[int]) -> list[dict]:
     assert _WORKER is not None
-    return _WORKER.make_many(unit)
+    return _make_unit(_WORKER, unit)
 
 
 def _run_serial(job, units, done_cb) -> None:
     w = SampleWorker(job)
     try:
         for unit in units:
-            w.make_many(unit, on_done=lambda r: done_cb([r]))
+            _make_unit(w, unit, on_done=lambda r: done_cb([r]))
     finally:
         w.close()
 

@@ -15,10 +15,12 @@ frame's start of exposure after the sample's earliest one (the rig's left-right 
 and jitter, a fraction of a millisecond), so a viewer steps through the views one a
 second.
 
-The files are written at the end of a run from the finished samples (a sequence appears
-whole or not at all: written under ``mcap/.tmp-*/``, synced, renamed); a sequence whose
-folder exists is kept; folders under ``mcap/`` that are no sequence of the set (left by a
-kill, or the old last sequence of a set since extended) are removed.
+The files are written from the finished samples on disk (a sequence appears whole or not
+at all: written under ``mcap/.tmp-*/``, synced, renamed): by the worker that made a scene
+variant's samples, right after them (`write_sequence_of`), and at the end of the run for
+any still missing (`finish_sequences`); a sequence whose folder exists is kept; folders
+under ``mcap/`` that are no sequence of the set (left by a kill, or the old last sequence
+of a set since extended) are removed at the end.
 """
 
 from __future__ import annotations
@@ -95,6 +97,17 @@ def write_sequence(out: Path, name: str, indices: list[int], spec) -> Path:
         return final
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def write_sequence_of(out: Path, config: dict, count: int, i: int, spec) -> Path | None:
+    """Write the sequence that holds sample `i` unless its folder exists (a worker calls
+    this when it has made the samples of a scene variant, so that sequences are written
+    by the workers, side by side, as the set is made); every sample of that sequence must
+    be on disk. Returns the folder written, or None."""
+    name, indices = next((n, ix) for n, ix in sequences(config, count).items() if i in ix)
+    if (out / MCAP_DIR / name).is_dir():
+        return None
+    return write_sequence(out, name, indices, spec)
 
 
 def finish_sequences(out: Path, config: dict, count: int, spec, write: bool) -> dict[str, str]:

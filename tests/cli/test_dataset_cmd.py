@@ -339,6 +339,12 @@ def test_mcap_per_sequence_reads_back_with_the_mcap_library(small_config, tmp_pa
     for name in names:
         _check_sequence_mcap(out, name)
     assert main(["dataset", "--verify", str(out)]) == 0
+    # two workers write the sequences as they finish their variants: the same files
+    other = tmp_path / "m2"
+    two = [*_args(small_config, 5), "--realism", "realistic", "--mcap", "--workers", "2"]
+    assert main([*two, "--out", str(other)]) == 0
+    mcaps = {k: v for k, v in _all_files(out).items() if k.startswith("mcap/")}
+    assert mcaps and {k: v for k, v in _all_files(other).items() if k.startswith("mcap/")} == mcaps
     # a sequence cut short by a kill and the old last sequence of an extended set go; a
     # rerun without --mcap keeps the MCAP files and their checksums
     (out / "mcap" / ".tmp-dead0000" / "000004-000004").mkdir(parents=True)
