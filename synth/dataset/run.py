@@ -27,6 +27,7 @@ from synth.dataset.manifest import (
     write_manifest,
 )
 from synth.dataset.randomise import variant_of
+from synth.dataset.sequence_mcap import MCAP_DIR
 from synth.dataset.worker import (
     Job,
     SampleWorker,
@@ -67,6 +68,7 @@ def prepare(out: Path, job: Job, force: bool) -> set[int]:
                 "another --out, or --force to replace it"
             )
         shutil.rmtree(out / "samples", ignore_errors=True)
+        shutil.rmtree(out / MCAP_DIR, ignore_errors=True)
         for name in _SET_FILES:
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -102,21 +104,29 @@ _WORKER: SampleWorker | None = None
 
 def _init_process(job: Job) -> None:
     global _WORKER
-    if job.threads:
-        os.environ["LP_NUM_THREADS"] = str(job.threads)  # llvmpipe, before EGL starts
     _WORKER = SampleWorker(job)
+
+
+def _make_unit(w: SampleWorker, unit: list[int], on_done=None) -> list[dict]:
+    """The samples of one scene variant, then (with --mcap) its sequence's MCAP file."""
+    out = w.make_many(unit, on_done)
+    if w.job.mcap and unit:
+        from synth.dataset.sequence_mcap import write_sequence_of
+
+        write_sequence_of(w.out, w.job.config, w.job.count, unit[0], w.spec)
+    return out
 
 
 def _process_unit(unit: list[int]) -> list[dict]:
     assert _WORKER is not None
-    return _WORKER.make_many(unit)
+    return _make_unit(_WORKER, unit)
 
 
 def _run_serial(job, units, done_cb) -> None:
     w = SampleWorker(job)
     try:
         for unit in units:
-            w.make_many(unit, on_done=lambda r: done_cb([r]))
+            _make_unit(w, unit, on_done=lambda r: done_cb([r]))
     finally:
         w.close()
 

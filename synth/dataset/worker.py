@@ -48,8 +48,11 @@ class Job:
     rig: str | None
     config: dict = field(hash=False)
     count: int = 0
-    #: renderer threads per worker (0: the renderer's default, all cores)
+    #: Blender's render threads per worker (0: all cores); a pyrender worker always
+    #: renders on its own thread (`renderer_on_own_thread`)
     threads: int = 0
+    #: also write an MCAP file per sequence (synth.dataset.sequence_mcap) at the end
+    mcap: bool = False
 
 
 def sha256_file(path: Path) -> str:
@@ -108,6 +111,44 @@ def keep_freed_memory() -> None:
     mallopt(M_TRIM_THRESHOLD, 1 << 30)  # give back only when 1 GB lies free at the top
 
 
+def renderer_on_own_thread() -> None:
+    """Have Mesa's llvmpipe rasterise on the thread that draws (``LP_NUM_THREADS=0``)
+    instead of its own rasteriser threads, so that a pyrender worker is one core's work
+    and K workers scale with K cores (with its threads one worker kept ~1.4 cores busy and
+    two on 2 cores made 1.3x one). Read once, when EGL first starts in the process, so it
+    must run before that; a value already in the environment is kept. The pixels are the
+    same either way (llvmpipe's tiles do not depend on the thread count)."""
+    os.environ.setdefault("LP_NUM_THREADS", "0")
+
+
+CPU_PARTS = ("scene", "render", "sim_truth", "camera_png", "other_png", "write_rest")
+
+
+def blas_on_own_thread() -> None:
+    """Have OpenBLAS (numpy's and scipy's bundled copies, where loaded) compute on the
+    calling thread: its worker thread otherwise spins after each larger product (the scene
+    bake's vertex transforms) and took ~8 ms of a second core per 640x480 sample, as
+    much as a tenth of the worker's own CPU (measured: 72 -> 62 ms of process CPU a
+    sample). Set at run time, as numpy is loaded before a worker starts."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = {line.split()[-1] for line in fh if "openblas" in line.lower()}
+    except OSError:
+        return
+    for path in sorted(libs):
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("openblas_set_num_threads64_", "openblas_set_num_threads"):
+            fn = getattr(lib, name, None)
+            if fn is not None:
+                fn(1)
+                break
+
+
 class SampleWorker:
     """Makes samples of one job, keeping one renderer session for all of them (pyrender
     hands its OpenGL context from one scene variant to the next; Blender keeps its one
@@ -118,6 +159,9 @@ class SampleWorker:
         from synth.scene import load_scene
 
         keep_freed_memory()
+        if job.backend == "pyrender":
+            renderer_on_own_thread()
+        blas_on_own_thread()
         self.job = job
         self.out = Path(job.out)
         self.spec = RigSpec.load(job.rig)
@@ -128,6 +172,13 @@ class SampleWorker:
         self._legend: list[dict] = []
         self._backend = None
         self.timings = {"scene_s": 0.0, "render_s": 0.0, "sim_truth_s": 0.0, "write_s": 0.0}
+        #: CPU seconds of the worker's thread by part (what a shared machine's load
+        #: inflates least): the scene variant builds, the bare renderer (read-backs
+        #: included), the simulated rig and truth (sensor model, joints, target truth),
+        #: the camera PNGs, the other PNGs, the rest of writing (annotations, JSON, YAML,
+        #: hashes)
+        self.cpu_s = dict.fromkeys(CPU_PARTS, 0.0)
+        self._png_cpu_s = 0.0
 
     # -- the renderer session ----------------------------------------------------------
 
@@ -173,10 +224,15 @@ class SampleWorker:
         return self.make_many([i])[0]
 
     def make_many(self, indices, on_done=None) -> list[dict[str, Any]]:
-        """Render and write the samples `indices` (those that exist are skipped), each
-        written by a background thread while the next one renders (at most two waiting);
-        returns their summaries (with the seconds spent, which never go to disk), calling
-        `on_done(summary)` as each is written."""
+        """Render and write the samples `indices` (those that exist are skipped); returns
+        their summaries (with the seconds spent, which never go to disk), calling
+        `on_done(summary)` as each is on disk.
+
+        A worker is one core's work: it renders, encodes and hashes on its own thread
+        (llvmpipe rasterises inline, see `renderer_on_own_thread`); only a sample's
+        commit (write, fsync, rename: waiting on the disk, next to no CPU) goes to a
+        background thread while the next sample renders, at most two waiting. So K
+        workers keep K cores busy and no more."""
         from concurrent.futures import ThreadPoolExecutor
 
         results: list[dict[str, Any]] = []
@@ -188,16 +244,16 @@ class SampleWorker:
             if on_done is not None:
                 on_done(r)
 
-        with ThreadPoolExecutor(1, thread_name_prefix="sample-writer") as pool:
+        with ThreadPoolExecutor(1, thread_name_prefix="sample-commit") as pool:
             try:
                 for i in indices:
                     if (self.out / "samples" / sample_id(i) / "sample.json").is_file():
                         finish(_Done({"index": i, "skipped": True}))
                         continue
-                    rendered = self._render(i)
+                    encoded = self._encode(self._render(i))
                     while len(pending) >= 2:
                         finish(pending.pop(0))
-                    pending.append(pool.submit(self._write_rendered, rendered))
+                    pending.append(pool.submit(self._commit, encoded))
             finally:
                 while pending:
                     finish(pending.pop(0))
@@ -208,15 +264,18 @@ class SampleWorker:
         from synth.dataset.rig_access import SessionBackend, capture_sample, make_rig
 
         job = self.job
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         self._use_variant(variant_of(job.config, i))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         view = draw_view(job.config, self.spec, job.resolution, self._compiled, job.seed, i)
         session = SessionBackend(self._backend)
         target_at = self._compiled.with_target_at(view.target_position_m)
         rig = make_rig(job, self.spec, target_at, view, session)
         frames, truth, ids = capture_sample(rig, session)
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.thread_time()
+        self.cpu_s["scene"] += c1 - c0
+        self.cpu_s["render"] += session.render_cpu_s
+        self.cpu_s["sim_truth"] += (c2 - c1) - session.render_cpu_s
         self.timings["scene_s"] += t1 - t0
         self.timings["render_s"] += session.render_s
         self.timings["sim_truth_s"] += (t2 - t1) - session.render_s
@@ -236,12 +295,14 @@ class SampleWorker:
             },
         }
 
-    def _write_rendered(self, r: dict[str, Any]) -> dict[str, Any]:
-        t0 = time.perf_counter()
-        doc = self._write(r)
+    def _encode(self, r: dict[str, Any]) -> dict[str, Any]:
+        """The sample's files as bytes and its summary (the CPU part of writing)."""
+        t0, c0 = time.perf_counter(), time.thread_time()
+        blobs, doc = self._files(r)
         dt = time.perf_counter() - t0
         self.timings["write_s"] += dt
-        return {
+        self.cpu_s["write_rest"] += time.thread_time() - c0 - self._png_cpu_s
+        summary = {
             "index": r["i"],
             "skipped": False,
             "scene": doc["scene"],
@@ -249,8 +310,16 @@ class SampleWorker:
             "visible": {s: bool(t.target.visible) for s, t in r["truth"].items()},
             "seconds": {**r["seconds"], "write": dt},
         }
+        return {"sid": doc["id"], "blobs": blobs, "summary": summary}
 
-    def _write(self, r: dict[str, Any]) -> dict:
+    def _commit(self, e: dict[str, Any]) -> dict[str, Any]:
+        """Put an encoded sample on disk (background thread); its summary."""
+        t0 = time.perf_counter()
+        _commit_sample(self.out / "samples", e["sid"], e["blobs"])
+        e["summary"]["seconds"]["commit"] = time.perf_counter() - t0
+        return e["summary"]
+
+    def _files(self, r: dict[str, Any]) -> tuple[dict[str, bytes], dict]:
         from synth.capture_io import capture_json, depth_to_png16, dumps_compact
         from synth.dataset.camera_info import camera_info_yaml
         from synth.dataset.coco import instance_annotations
@@ -273,14 +342,24 @@ class SampleWorker:
         # of a sample's files reach the disk in one batch of parallel fsyncs
         blobs: dict[str, bytes] = {}
         annotations = {}
+        self._png_cpu_s = 0.0
+
+        def png(img: np.ndarray, part: str = "other_png") -> bytes:
+            c0 = time.thread_time()
+            data = _png(img)
+            dt = time.thread_time() - c0
+            self.cpu_s[part] += dt
+            self._png_cpu_s += dt
+            return data
+
         for side, f in frames.items():
             ft = truth[side]
             inst = ids[side].astype(np.uint8)
-            blobs[f"{side}.png"] = _png(f.image)
-            blobs[f"{side}_mask.png"] = _png(ft.mask.astype(np.uint8) * 255)
-            blobs[f"{side}_depth.png"] = _png(depth_to_png16(ft.depth_m))
-            blobs[f"{side}_instances.png"] = _png(inst)
-            blobs[f"{side}_semantic.png"] = _png(semantic_from_instances(inst, legend))
+            blobs[f"{side}.png"] = png(f.image, "camera_png")
+            blobs[f"{side}_mask.png"] = png(ft.mask.astype(np.uint8) * 255)
+            blobs[f"{side}_depth.png"] = png(depth_to_png16(ft.depth_m))
+            blobs[f"{side}_instances.png"] = png(inst)
+            blobs[f"{side}_semantic.png"] = png(semantic_from_instances(inst, legend))
             info = camera_info_yaml(f.intrinsics, f"{side}_camera")
             blobs[f"{side}_camera_info.yaml"] = info.encode()
             annotations[side] = instance_annotations(ids[side], legend)
@@ -300,25 +379,21 @@ class SampleWorker:
         blobs["sample.json"] = (
             json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n"
         ).encode()
-        _commit_sample(self.out / "samples", sid, blobs)
-        return doc
+        return blobs, doc
 
 
 def _png(img: np.ndarray) -> bytes:
-    """PNG bytes of an RGB (HxWx3 uint8: synth.dataset.png_rgb, ~20 % faster on camera
-    frames) or single-channel image (OpenCV's default encoder, which is already its
-    fastest and smallest for masks, ids and depth: an explicit IMWRITE_PNG_COMPRESSION of
-    1-3 made a 640x480 frame take 18-28 ms instead of 9 ms, measured)."""
-    import cv2
+    """PNG bytes of an RGB camera frame (HxWx3 uint8), a label image (HxW uint8: masks,
+    instance and semantic ids) or 16-bit depth (HxW uint16), each with the filter and
+    deflate settings that suit it (synth.dataset.png_rgb: 3-7x faster than cv2.imencode
+    on 640x480 labels and depth, 3.4x on camera frames, files as small or smaller)."""
+    from synth.dataset.png_rgb import encode_png_gray16, encode_png_labels8, encode_png_rgb8
 
     if img.ndim == 3:
-        from synth.dataset.png_rgb import encode_png_rgb8
-
         return encode_png_rgb8(img)
-    ok, buf = cv2.imencode(".png", img)
-    if not ok:
-        raise OSError("PNG encoding failed")
-    return buf.tobytes()
+    if img.dtype == np.uint16:
+        return encode_png_gray16(img)
+    return encode_png_labels8(img)
 
 
 _SYNC_POOL = None
