@@ -4,7 +4,8 @@ how much accuracy.
 For each error source of the profile alone (every other off), for none (the ideal rig)
 and for all together, `--trials` seeded trials each place the target on the scene's
 ground 4-10 m ahead (within +/-15 deg), aim both eyes at it through the nominal
-kinematics, zoom to 12 mm and let the heads settle; then
+kinematics, zoom to `--focal-mm` (12 mm; the search detects at 6 mm, the track at long
+focus) and let the heads settle; then
 - detection: the left eye's detection bearing against the true bearing (deg);
 - stereo: the triangulated range from the eyes' midpoint against the true range (%), and
   the target's world position through the pose estimate against the truth (m);
@@ -35,6 +36,7 @@ from cli.sim_options import (
     add_realism_option,
     check_out_dir,
     load_realism_arg,
+    number_type,
     seed_type,
 )
 from hw.atomic_io import write_text_atomic
@@ -47,7 +49,7 @@ TRACK_DRIVE_M_S = 0.3
 DRIVE_ON_S = 4.0
 DRIVE_ON_M_S = 0.5
 DRIVE_ON_YAW_DEG_S = 5.0
-#: the zoom of every trial (mm) and how long the heads get to settle (s)
+#: the default zoom of every trial (mm) and how long the heads get to settle (s)
 FOCAL_MM = 12.0
 SETTLE_S = 2.0
 FIGURES = ("bearing_deg", "range_pct", "world_m", "filter_px", "refined_px", "world_after_drive_m")
@@ -61,7 +63,9 @@ def _angle_deg(az1, el1, az2, el2) -> float:
     return math.degrees(math.acos(c))
 
 
-def _trial(profile, compiled, trial: int, resolution: str, perception_model) -> dict:
+def _trial(
+    profile, compiled, trial: int, resolution: str, perception_model, focal_mm: float = FOCAL_MM
+) -> dict:
     """One trial's errors: {figure: [values]}."""
     from hw.kinematics import RigKinematics
     from hw.spec import RigSpec
@@ -88,7 +92,7 @@ def _trial(profile, compiled, trial: int, resolution: str, perception_model) -> 
         kin = RigKinematics(spec)
         p_robot = apply_T(invert_T(rig.pose()), np.asarray(target, float))
         aim = kin.aim_targets(p_robot)
-        rig.command({**aim, "left_focal_mm": FOCAL_MM, "right_focal_mm": FOCAL_MM})
+        rig.command({**aim, "left_focal_mm": focal_mm, "right_focal_mm": focal_mm})
         rig.wait(SETTLE_S)
         perception = Perception(model=perception_model, seed=trial, spec=spec)
         pair = rig.capture_pair()
@@ -201,7 +205,9 @@ def run(args: argparse.Namespace) -> int:
     for name, prof in cases.items():
         acc: dict[str, list[float]] = {k: [] for k in FIGURES}
         for trial in range(args.trials):
-            for k, v in _trial(prof, compiled, trial, args.resolution, model).items():
+            for k, v in _trial(
+                prof, compiled, trial, args.resolution, model, args.focal_mm
+            ).items():
                 acc[k] += v
         table[name] = {k: _summary(v) for k, v in acc.items()}
         print(_row(name, table[name]), flush=True)
@@ -211,7 +217,7 @@ def run(args: argparse.Namespace) -> int:
         "profile": profile.name,
         "trials": args.trials,
         "resolution": args.resolution,
-        "focal_mm": FOCAL_MM,
+        "focal_mm": args.focal_mm,
         "track": {
             "frames": TRACK_FRAMES,
             "pan_deg_s": TRACK_PAN_DEG_S,
@@ -273,6 +279,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=seed_type, default=0, help="scene seed")
     p.add_argument("--resolution", default="320x240", help="sensor readout mode")
     p.add_argument("--out", default="renders/budget", help="output folder")
+    p.add_argument(
+        "--focal-mm",
+        type=number_type(6.0, 36.0, "mm"),
+        default=FOCAL_MM,
+        help="both lenses' focal length in every trial (the search detects at 6 mm)",
+    )
     p.add_argument(
         "--sources",
         default=None,
