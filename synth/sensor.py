@@ -159,7 +159,8 @@ class SensorModel:
         self._scale = np.float32(self.exposure * self.full_well_e_out)
         self._to_code = np.float32(1.0 / (n * self.gain_e_per_dn))
         self._read_var = np.float32(n * (rn**2 + self.dark_e_native))
-        self._prnu: dict[tuple[int, ...], np.ndarray] = {}
+        #: electrons per unit radiance by output shape: the gain pattern times `_scale`
+        self._gain: dict[tuple[int, ...], np.ndarray] = {}
 
     def _check(self) -> None:
         def bad(name, value, need):
@@ -190,22 +191,28 @@ class SensorModel:
             raise bad("jpeg_quality", q, "need an integer 1..100, or 0/None for no JPEG")
 
     def _prnu_map(self, shape: tuple[int, ...]) -> np.ndarray:
-        """The unit's fixed gain pattern for an output of `shape` (seeded, cached)."""
-        m = self._prnu.get(shape)
+        """The unit's fixed gain pattern for an output of `shape` (seeded)."""
+        rng = np.random.default_rng([self.seed, 13, *shape])
+        sd = self.prnu_fraction / math.sqrt(self.n_averaged)
+        return (1.0 + sd * rng.standard_normal(shape)).astype(np.float32)
+
+    def _gain_map(self, shape: tuple[int, ...]) -> np.ndarray:
+        """Electrons per unit radiance of each output value of `shape`: the gain pattern
+        times the exposure's scale (cached), so a frame pays one multiplication for both."""
+        m = self._gain.get(shape)
         if m is None:
-            rng = np.random.default_rng([self.seed, 13, *shape])
-            sd = self.prnu_fraction / math.sqrt(self.n_averaged)
-            m = (1.0 + sd * rng.standard_normal(shape)).astype(np.float32)
-            self._prnu[shape] = m
+            m = self._gain[shape] = self._prnu_map(shape) * self._scale
         return m
 
     def raw(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """HxWx3 float linear radiance -> HxWx3 uint16 DN (the average of the n native
         pixels in native DN, black level removed), before sRGB and JPEG. Draws from `rng`."""
-        e = np.asarray(radiance, dtype=np.float32) * self._scale
+        radiance = np.asarray(radiance, dtype=np.float32)
+        if self.noise and self.prnu_fraction > 0:
+            e = radiance * self._gain_map(radiance.shape)
+        else:
+            e = radiance * self._scale
         if self.noise:
-            if self.prnu_fraction > 0:
-                e *= self._prnu_map(e.shape)
             n = e.size
             off = int(rng.integers(0, _BANK_SIZE - n)) if n < _BANK_SIZE else 0
             z = (

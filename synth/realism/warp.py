@@ -39,9 +39,11 @@ from scipy.spatial.transform import Rotation
 from hw.optics import Intrinsics
 from synth.backend import Backend, RenderOutput, RenderView
 
-#: margins of the pinhole render are rounded up to this many pixels (few distinct sizes,
-#: so the renderer rarely rebuilds its framebuffers)
-MARGIN_STEP_PX = 4
+#: margins of the pinhole render are rounded up to whole pixels of this step: each margin
+#: pixel costs the render, its read-back and filter (1 px all round adds 0.7 % to a
+#: 640x480 frame's pixels), and the rig's margin record (`plan_warp`), which only grows,
+#: already keeps the renderer at one size while the lens stays put
+MARGIN_STEP_PX = 1
 #: the widest margin rendered on any side (px); beyond it the border is replicated
 MAX_MARGIN_PX = 96
 #: rotation knots sampled across a frame's span (interpolated in between)
@@ -245,11 +247,14 @@ def _build_plan(
     hi_y = max(float(np.nanmax(py)) for _, py in pix)
 
     def margin(extra: float) -> int:
-        need = max(0.0, extra) + 1.0  # bilinear reads the next pixel beyond
+        # one pixel more: the backend's pixel filter reflects at the render's border, so
+        # its outermost row and column are not the scene's; the map stays inside them
+        need = max(0.0, extra) + 1.0
         return min(int(math.ceil(need / MARGIN_STEP_PX)) * MARGIN_STEP_PX, MAX_MARGIN_PX)
 
-    # symmetric margins in MARGIN_STEP_PX steps: both eyes (whose needs differ by a
-    # fraction of a pixel) then render the same size, and the renderer keeps its buffers
+    # symmetric margins, the larger of the rig's record and this frame's need: both eyes
+    # (whose needs differ by a fraction of a pixel) then render the same size, and the
+    # renderer keeps its buffers
     mx = margin(max(-lo_x, hi_x - (out.width - 1)))
     my = margin(max(-lo_y, hi_y - (out.height - 1)))
     if margins is not None:  # ... that only grow (see plan_warp)
