@@ -28,7 +28,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from hw.errors import FrameTimeout
@@ -46,7 +45,7 @@ from hw.interface import (
 )
 from hw.optics import Intrinsics
 from hw.spec import SIDES, RigSpec
-from hw.transforms import invert_T, make_T
+from hw.transforms import apply_T, invert_T, make_T
 from synth.actuators import JointSet
 from synth.backend import Backend, RenderView, make_backend
 from synth.body import Body
@@ -58,7 +57,7 @@ from synth.realism.runtime import KnotRotations, RealismRuntime, SlippingBody
 from synth.realism.warp import render_warped
 from synth.scene import compile_scene, load_scene
 from synth.sensor import SensorModel, shared_sensor_model
-from synth.truth import target_truth
+from synth.truth import project_distorted, target_truth
 
 #: default vibration amplitude (rad rms scale) on sand; rigid floors do not shake
 SAND_VIBRATION_RAD = math.radians(0.35)
@@ -614,13 +613,6 @@ def _distorted_centre(truth, target_world_m, T_world_cam: np.ndarray, intr: Intr
     (target_truth projects with the pinhole)."""
     if not any(intr.dist) or truth.center_px is None:
         return truth
-    T_cam_world = invert_T(T_world_cam)
-    rvec, _ = cv2.Rodrigues(T_cam_world[:3, :3])
-    uv, _ = cv2.projectPoints(
-        np.asarray(target_world_m, float).reshape(1, 3),
-        rvec,
-        T_cam_world[:3, 3],
-        intr.K,
-        np.asarray(intr.dist, float),
-    )
-    return dataclasses.replace(truth, center_px=(float(uv[0, 0, 0]), float(uv[0, 0, 1])))
+    c_cam = apply_T(invert_T(T_world_cam), np.asarray(target_world_m, float)[None])
+    uv = project_distorted(c_cam, intr)[0]
+    return dataclasses.replace(truth, center_px=(float(uv[0]), float(uv[1])))

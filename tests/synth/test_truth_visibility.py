@@ -14,6 +14,7 @@ set of 400 on seed-1 scenes: max 0.027, and one lone pixel leaking past a box ed
 bbox 30 px wide of the cheap one, which rays on a grid cannot see.)
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -153,3 +154,22 @@ def test_visible_fraction_counts_the_image_border_and_occluders(flat_scene):
     buried = np.array([4.0, 0.0, -0.4])
     b = target_truth(flat_scene, buried, np.eye(4), _look(cam, buried, 0, 0), intr)
     assert not b.visible and b.visible_fraction == 0.0
+
+
+@pytest.mark.parametrize(
+    "dist",
+    [(-0.05, 0.0, 0.0, 0.0, 0.0), (0.06, -0.02, 0.0, 0.0, 0.01), (-0.12, 0.03, 1e-3, -2e-3, 0.0)],
+)
+def test_project_distorted_is_opencvs_plumb_bob(dist):
+    """The truth's own projection through the lens against cv2.projectPoints, on points
+    filling a 640x480 view out past its corners (measured agreement 1e-13 px; held 1e-9)."""
+    import cv2
+
+    from synth.truth import project_distorted
+
+    intr = dataclasses.replace(intrinsics_for(RigSpec(), 6.0, "640x480"), dist=dist)
+    rng = np.random.default_rng(3)
+    z = rng.uniform(0.5, 20.0, 500)
+    P = np.stack([rng.uniform(-0.5, 0.5, 500) * z, rng.uniform(-0.4, 0.4, 500) * z, z], 1)
+    ref, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intr.K, dist)
+    assert np.abs(project_distorted(P, intr) - ref.reshape(-1, 2)).max() < 1e-9
