@@ -45,6 +45,10 @@ class JointReadingModel:
         self._next_k = dict.fromkeys(JOINTS, 0)
         self._last_true: dict[str, float | None] = dict.fromkeys(JOINTS)
         self._dir = dict.fromkeys(JOINTS, 0.0)
+        #: (joint, poll period s, phase s, latency s) in JOINTS order: the schedule, worked
+        #: out once (readings_until runs at every rig tick)
+        self._schedule = [(j, *self.period_phase(j), self.latency_s(j)) for j in JOINTS]
+        self._qbn = {j: self._quantum_backlash_noise(j) for j in JOINTS}
 
     # --- the schedule ------------------------------------------------------------------
 
@@ -92,9 +96,7 @@ class JointReadingModel:
         before `t_s` instead (its stamp may lie ahead: a simulator measures while the
         state is current and delivers the reading at its stamp)."""
         out: list[Reading] = []
-        for joint in JOINTS:
-            period, phase = self.period_phase(joint)
-            lat = self.latency_s(joint)
+        for joint, period, phase, lat in self._schedule:
             due = 0.0 if by_sample else lat
             while True:
                 k = self._next_k[joint]
@@ -111,7 +113,7 @@ class JointReadingModel:
         value = float(truth[joint] if isinstance(truth, dict) else getattr(truth, joint))
         if not self.p.enabled:
             return value
-        q, backlash, noise = self._quantum_backlash_noise(joint)
+        q, backlash, noise = self._qbn[joint]
         last = self._last_true[joint]
         if last is not None and abs(value - last) > _MOTION_EPS:
             self._dir[joint] = math.copysign(1.0, value - last)
