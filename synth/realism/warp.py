@@ -11,11 +11,10 @@ of which move pixels along directions seen from the optical centre:
 `plan_warp` builds, per sub-exposure sample, a map from every output pixel to a pixel of
 one pinhole render made at a reference time (the frame's middle): the pixel's
 undistorted ray, turned by the camera's rotation from its own time to the reference
-time, projected with the pinhole. `render_warped` renders that pinhole view, wide enough
-for every map, so nothing is clamped at the border (a still camera: the output's size at
-a focal length shrunk by `lens_scale`; a moving one: margins), and remaps radiance
-(bilinear, averaged over the samples: the blur), mask and depth (nearest neighbour, at
-the middle sample) consistently.
+time, projected with the pinhole. `render_warped` renders that pinhole view (with a
+margin wide enough for every map, so nothing is clamped at the border) and remaps
+radiance (bilinear, averaged over the samples: the blur), mask and depth (nearest
+neighbour, at the middle sample) consistently.
 
 What the warp leaves out: the camera's translation during the exposure and the target's
 own motion (parallax of a few millimetres of travel, negligible at metres of range), and
@@ -40,10 +39,10 @@ from scipy.spatial.transform import Rotation
 from hw.optics import Intrinsics
 from synth.backend import Backend, RenderOutput, RenderView
 
-#: margins of the pinhole render (moving cameras) are rounded up to whole pixels of this
-#: step: each margin pixel costs the render, its read-back and filter (1 px all round
-#: adds 0.7 % to a 640x480 frame's pixels), and the rig's margin record (`plan_warp`),
-#: which only grows, already keeps the renderer at one size
+#: margins of the pinhole render are rounded up to whole pixels of this step: each margin
+#: pixel costs the render, its read-back and filter (1 px all round adds 0.7 % to a
+#: 640x480 frame's pixels), and the rig's margin record (`plan_warp`), which only grows,
+#: already keeps the renderer at one size while the lens stays put
 MARGIN_STEP_PX = 1
 #: how far inside the pinhole render's border every map stays (px): the backend's pixel
 #: filter reflects at the border, so the outermost row and column are not the scene's,
@@ -217,9 +216,9 @@ def plan_warp(
     `rotations`: None for a still camera, else (S, H, 3, 3), per exposure sample and row,
     from `rotations_to_reference`. `margins`: a dict the caller keeps, {(width, height):
     (x, y) px}, of the margins rendered so far: they only grow, so that two eyes whose
-    needs straddle a step do not alternate between render sizes (updated in place); while
-    it is empty a still camera renders at the output's size (`lens_scale`). Returns None
-    when the output is the pinhole render itself (no distortion, no motion)."""
+    needs straddle a step do not alternate between render sizes (updated in place).
+    Returns None when the output is the pinhole render itself (no distortion, no
+    motion)."""
     no_dist = not any(out.dist)
     if rotations is not None:
         dev = np.abs(rotations - np.eye(3)).max()
