@@ -44,10 +44,6 @@ from synth.backend import Backend, RenderOutput, RenderView
 #: 640x480 frame's pixels), and the rig's margin record (`plan_warp`), which only grows,
 #: already keeps the renderer at one size while the lens stays put
 MARGIN_STEP_PX = 1
-#: how far inside the pinhole render's border every map stays (px): the backend's pixel
-#: filter reflects at the border, so the outermost row and column are not the scene's,
-#: and the fixed-point maps round to 1/32 px
-INNER_PX = 1.0 + 1.0 / 16
 #: the widest margin rendered on any side (px); beyond it the border is replicated
 MAX_MARGIN_PX = 96
 #: rotation knots sampled across a frame's span (interpolated in between)
@@ -232,23 +228,6 @@ def plan_warp(
     return _build_plan(out, rotations, xu, yu, margins)
 
 
-def lens_scale(out: Intrinsics, xu: np.ndarray, yu: np.ndarray) -> float:
-    """The factor (<= 1) on the focal lengths of a pinhole source of the output's size and
-    principal point within whose inner frame (`INNER_PX` from its border) every output
-    pixel's undistorted ray (`xu`, `yu`, normalised) lands. One factor for both axes
-    (square pixels stay square: the Blender backend needs them)."""
-    s = 1.0
-    if not any(out.dist):
-        return s  # a pinhole lens reaches no further than its frame: margins do the rest
-    for c, f, coords, size in ((out.cx, out.fx, xu, out.width), (out.cy, out.fy, yu, out.height)):
-        lo, hi = c + f * float(coords.min()), c + f * float(coords.max())
-        if lo < INNER_PX:
-            s = min(s, (c - INNER_PX) / (c - lo))
-        if hi > size - 1 - INNER_PX:
-            s = min(s, (size - 1 - INNER_PX - c) / (hi - c))
-    return s
-
-
 def _build_plan(
     out: Intrinsics, rotations: np.ndarray | None, xu, yu, margins: dict | None
 ) -> WarpPlan:
@@ -261,33 +240,23 @@ def _build_plan(
             q = np.einsum("hij,hwj->hwi", R_rows, d)
             with np.errstate(divide="ignore", invalid="ignore"):
                 samples.append((q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]))
-    # A still camera's source takes the lens's reach (barrel distortion's corners see past
-    # the pinhole's frame) in by a focal length shrunk by `lens_scale` (~1.5 % at k1 =
-    # -0.05): it renders exactly the output's pixels, no margin. A moving one renders at
-    # full focal length into margins (a shrunk source would resample the blur samples:
-    # against the many-render reference its centre moved 0.03 px, not 0.0003), and once
-    # a rig has margins its still frames use them too, so the render size stays put.
-    record = margins.get((out.width, out.height), (0, 0)) if margins is not None else (0, 0)
-    still = rotations is None and not any(record)
-    scale = lens_scale(out, xu, yu) if still else 1.0
-    fx, fy = scale * out.fx, scale * out.fy
-    pix = [(fx * x + out.cx, fy * y + out.cy) for x, y in samples]
+    pix = [(out.fx * x + out.cx, out.fy * y + out.cy) for x, y in samples]
     lo_x = min(float(np.nanmin(px)) for px, _ in pix)
     lo_y = min(float(np.nanmin(py)) for _, py in pix)
     hi_x = max(float(np.nanmax(px)) for px, _ in pix)
     hi_y = max(float(np.nanmax(py)) for _, py in pix)
 
-    def margin(lo: float, hi: float, size: int) -> int:
-        extra = max(INNER_PX - lo, hi - (size - 1 - INNER_PX))  # beyond the inner frame
-        if extra <= 0:
-            return 0
-        return min(int(math.ceil(extra / MARGIN_STEP_PX)) * MARGIN_STEP_PX, MAX_MARGIN_PX)
+    def margin(extra: float) -> int:
+        # one pixel more: the backend's pixel filter reflects at the render's border, so
+        # its outermost row and column are not the scene's; the map stays inside them
+        need = max(0.0, extra) + 1.0
+        return min(int(math.ceil(need / MARGIN_STEP_PX)) * MARGIN_STEP_PX, MAX_MARGIN_PX)
 
     # symmetric margins, the larger of the rig's record and this frame's need: both eyes
     # (whose needs differ by a fraction of a pixel) then render the same size, and the
     # renderer keeps its buffers
-    mx = margin(lo_x, hi_x, out.width)
-    my = margin(lo_y, hi_y, out.height)
+    mx = margin(max(-lo_x, hi_x - (out.width - 1)))
+    my = margin(max(-lo_y, hi_y - (out.height - 1)))
     if margins is not None:  # ... that only grow (see plan_warp)
         old = margins.get((out.width, out.height), (0, 0))
         mx, my = max(mx, old[0]), max(my, old[1])
@@ -297,8 +266,6 @@ def _build_plan(
         out,
         width=out.width + ml + mr,
         height=out.height + mt + mb,
-        fx=fx,
-        fy=fy,
         cx=out.cx + ml,
         cy=out.cy + mt,
         dist=(0.0, 0.0, 0.0, 0.0, 0.0),

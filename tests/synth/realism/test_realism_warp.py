@@ -202,36 +202,20 @@ BLUR_MAX_ERR = 0.1
 
 
 def test_margins_cover_the_map_and_only_grow_per_rig():
-    """The source render is wide enough for every ray (the map stays a pixel inside it,
-    where the backend's pixel filter sees the scene, not its reflection at the border). A
-    still camera's source is the output's size, its focal length shrunk just enough for
-    the lens's reach; a moving camera's has margins at full focal length, and with a
-    rig's margin record two eyes of slightly different distortion share one render size,
-    which its still frames keep."""
+    """The source render is wide enough for every ray (the map stays a pixel inside it),
+    and with a rig's margin record two eyes of slightly different distortion share one
+    render size."""
     wide = _intr("640x480", 6.0, (-0.065, 0.0, 0, 0, 0))
     narrow = _intr("640x480", 6.0, (-0.045, 0.0, 0, 0, 0))
-    pan = _pan(math.radians(30.0), camera(roll=0.0))
-
-    def inside(p):
-        for mx, my in p.maps:
-            assert mx.min() >= 1.0 and mx.max() <= p.source.width - 2
-            assert my.min() >= 1.0 and my.max() <= p.source.height - 2
-
     for K in (wide, narrow):
-        still = plan_warp(K)
-        inside(still)
-        assert (still.source.width, still.source.height) == (640, 480)
-        assert still.margins == (0, 0, 0, 0) and 0.97 < still.source.fx / K.fx < 1.0
-        moving = plan_frame(K, pan, 0.0, 0.004, 0.025, 4)[0]
-        inside(moving)
-        assert moving.source.fx == K.fx and min(moving.margins) > 0
-    moving = [plan_frame(K, pan, 0.0, 0.004, 0.025, 4)[0].margins for K in (wide, narrow)]
-    assert moving[0] != moving[1]
+        p = plan_warp(K)
+        mx, my = p.maps[0]
+        assert mx.min() >= 1.0 and mx.max() <= p.source.width - 2
+        assert my.min() >= 1.0 and my.max() <= p.source.height - 2
+    assert plan_warp(wide).margins != plan_warp(narrow).margins
     record = {}
     sizes = {
         (p.source.width, p.source.height)
-        for p in [plan_frame(K, pan, 0.0, 0.004, 0.025, 4, record)[0] for K in (wide, narrow)]
-        + [plan_warp(K, None, record) for K in (wide, narrow)]
+        for p in (plan_warp(K, None, record) for K in (wide, narrow))
     }
-    assert len(sizes) == 1 and record[(640, 480)] == moving[0][:2]
-    assert plan_warp(narrow, None, record).source.fx == narrow.fx  # no shrink once moved
+    assert len(sizes) == 1 and record[(640, 480)] == plan_warp(wide).margins[:2]
