@@ -39,11 +39,12 @@ from scipy.spatial.transform import Rotation
 from hw.optics import Intrinsics
 from synth.backend import Backend, RenderOutput, RenderView
 
-#: margins of the pinhole render are rounded up to whole pixels of this step: each margin
-#: pixel costs the render, its read-back and filter (1 px all round adds 0.7 % to a
-#: 640x480 frame's pixels), and the rig's margin record (`plan_warp`), which only grows,
-#: already keeps the renderer at one size while the lens stays put
-MARGIN_STEP_PX = 1
+#: margins of the pinhole render are rounded up to this many pixels (few distinct sizes,
+#: so the renderer rarely rebuilds its framebuffers). 1 px steps would save ~1 % of a
+#: 640x480 frame's pixels (~0.1 ms) but change every realistic frame (another render
+#: size rasterises a hair differently), and on flat the default mission's refined-centre
+#: maximum went from 0.47 to 1.91 px with them: not worth it
+MARGIN_STEP_PX = 4
 #: the widest margin rendered on any side (px); beyond it the border is replicated
 MAX_MARGIN_PX = 96
 #: rotation knots sampled across a frame's span (interpolated in between)
