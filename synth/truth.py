@@ -50,6 +50,12 @@ TERRAIN_EPS_M = 1e-3
 HIT_EPS_M = 1e-3
 #: silhouettes taller than this (px) are counted by area, not row by row
 _MAX_ROWS = 8192
+#: a matrix product of m*n*k below this runs on the calling thread in OpenBLAS (numpy's
+#: BLAS here: SMP_THRESHOLD_MIN 65536 x GEMM_MULTITHREAD_THRESHOLD 4); a bigger one wakes
+#: its threads, which then spin and slow what follows: in `chameleon bench` the realistic
+#: rig's remap and sensor ran ~1 ms a 640x480 frame slower after the rays' product
+#: (OPENBLAS_NUM_THREADS=1 took its overhead from 21 % to 13 %). The rays go in chunks.
+_BLAS_ONE_THREAD_MNK = 65536 * 4
 _GROUND_MATERIALS = ("ground",)
 
 
@@ -344,7 +350,13 @@ def _convex_entry(geo: _TargetGeometry, o: np.ndarray, d: np.ndarray) -> np.ndar
     n, num = geo.plane_n[outside], num[outside]
     # for a plane the camera is outside of, a ray moving away from it crosses it behind
     # the camera (t < 0), so no mask is needed: the largest crossing is the entry
-    nd = d.astype(np.float32) @ n.T.astype(np.float32)  # N x F; float32: um at 10 m
+    if len(d) == 0:
+        return np.zeros(0)
+    d32, nT = d.astype(np.float32), np.ascontiguousarray(n.T, dtype=np.float32)
+    rows = max(1, _BLAS_ONE_THREAD_MNK // (3 * nT.shape[1]))
+    nd = np.concatenate(  # N x F; float32: um at 10 m
+        [d32[i : i + rows] @ nT for i in range(0, len(d32), rows)]
+    )
     nd += np.float32(1e-30)  # an exact -0.0 would give +inf
     t_in = (num.astype(np.float32)[None] / nd).max(axis=1).astype(np.float64)
     return np.where(t_in > 0, t_in, np.inf)
