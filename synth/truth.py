@@ -50,6 +50,12 @@ TERRAIN_EPS_M = 1e-3
 HIT_EPS_M = 1e-3
 #: silhouettes taller than this (px) are counted by area, not row by row
 _MAX_ROWS = 8192
+#: a matrix product of m*n*k below this runs on the calling thread in OpenBLAS (numpy's
+#: BLAS here: SMP_THRESHOLD_MIN 65536 x GEMM_MULTITHREAD_THRESHOLD 4); a bigger one wakes
+#: its threads, which then spin and slow what follows: in `chameleon bench` the realistic
+#: rig's remap and sensor ran ~1 ms a 640x480 frame slower after the rays' product
+#: (OPENBLAS_NUM_THREADS=1 took its overhead from 21 % to 13 %). The rays go in chunks.
+_BLAS_ONE_THREAD_MNK = 65536 * 4
 _GROUND_MATERIALS = ("ground",)
 
 
@@ -178,13 +184,21 @@ class Silhouette:
         return xs.astype(int), ys.astype(int)
 
 
-def _project(points_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
+def project_distorted(points_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
+    """Nx3 points in the optical frame (m, z > 0) -> Nx2 pixels through the lens's
+    distortion: OpenCV's plumb_bob model (k1, k2, p1, p2, k3), as cv2.projectPoints has
+    it, in numpy (a fifth of projectPoints' time for a target's few hundred vertices)."""
     if not any(intr.dist):
         return intr.project(points_cam)
-    uv, _ = cv2.projectPoints(
-        points_cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intr.K, np.asarray(intr.dist)
-    )
-    return uv.reshape(-1, 2)
+    k1, k2, p1, p2, k3 = (float(v) for v in intr.dist)
+    P = np.asarray(points_cam, float).reshape(-1, 3)
+    x, y = P[:, 0] / P[:, 2], P[:, 1] / P[:, 2]
+    xy, x2, y2 = x * y, x * x, y * y
+    r2 = x2 + y2
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x2)
+    yd = y * radial + p1 * (r2 + 2.0 * y2) + 2.0 * p2 * xy
+    return np.stack([intr.fx * xd + intr.cx, intr.fy * yd + intr.cy], axis=1)
 
 
 def silhouette(vertices_world: np.ndarray, T_cam_world: np.ndarray, intr: Intrinsics) -> Silhouette:
@@ -201,7 +215,7 @@ def silhouette(vertices_world: np.ndarray, T_cam_world: np.ndarray, intr: Intrin
         t = (NEAR_M - a[:, None, 2]) / (b[None, :, 2] - a[:, None, 2])
         cross = a[:, None] + t[..., None] * (b[None] - a[:, None])
         P = np.concatenate([a, cross.reshape(-1, 3)])
-    uv = _project(P, intr)
+    uv = project_distorted(P, intr)
     hull = cv2.convexHull(uv.astype(np.float32)).reshape(-1, 2).astype(float)
     if len(hull) < 3:
         return Silhouette(0, none, none, none, hull)
@@ -339,7 +353,13 @@ def _convex_entry(geo: _TargetGeometry, o: np.ndarray, d: np.ndarray) -> np.ndar
     n, num = geo.plane_n[outside], num[outside]
     # for a plane the camera is outside of, a ray moving away from it crosses it behind
     # the camera (t < 0), so no mask is needed: the largest crossing is the entry
-    nd = d.astype(np.float32) @ n.T.astype(np.float32)  # N x F; float32: um at 10 m
+    if len(d) == 0:
+        return np.zeros(0)
+    d32, nT = d.astype(np.float32), np.ascontiguousarray(n.T, dtype=np.float32)
+    rows = max(1, _BLAS_ONE_THREAD_MNK // (3 * nT.shape[1]))
+    nd = np.concatenate(  # N x F; float32: um at 10 m
+        [d32[i : i + rows] @ nT for i in range(0, len(d32), rows)]
+    )
     nd += np.float32(1e-30)  # an exact -0.0 would give +inf
     t_in = (num.astype(np.float32)[None] / nd).max(axis=1).astype(np.float64)
     centre = geo.vertices.mean(axis=0)
