@@ -48,6 +48,7 @@ from hw.spec import SIDES, RigSpec
 from hw.transforms import apply_T, invert_T, make_T
 from synth.actuators import JointSet
 from synth.backend import Backend, RenderView, make_backend
+from synth.blas_threads import blas_on_own_thread
 from synth.body import Body
 from synth.compiled import CompiledScene
 from synth.ground_truth import FrameTruth, TruthRequest, TruthStore
@@ -148,6 +149,7 @@ class SimRig(Rig):
         self.seed = seed
         self.scene = compiled or compile_scene(load_scene(scene), seed)
         #: the error profile (synth.realism) and this unit's models of it
+        blas_on_own_thread()  # small products: BLAS threads only spin (synth.blas_threads)
         if realism is None or isinstance(realism, (str, Path)):
             realism = load_realism(realism or "ideal")  # a preset's name or a profile file
         self.realism = realism

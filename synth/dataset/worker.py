@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from synth.blas_threads import blas_on_own_thread
+
 SAMPLE_SCHEMA = "chameleon.dataset.sample/1"
 SAMPLE_NAME = re.compile(r"^\d{6}$")
 
@@ -122,31 +124,6 @@ def renderer_on_own_thread() -> None:
 
 
 CPU_PARTS = ("scene", "render", "sim_truth", "camera_png", "other_png", "write_rest")
-
-
-def blas_on_own_thread() -> None:
-    """Have OpenBLAS (numpy's and scipy's bundled copies, where loaded) compute on the
-    calling thread: its worker thread otherwise spins after each larger product (the scene
-    bake's vertex transforms) and took ~8 ms of a second core per 640x480 sample, as
-    much as a tenth of the worker's own CPU (measured: 72 -> 62 ms of process CPU a
-    sample). Set at run time, as numpy is loaded before a worker starts."""
-    import ctypes
-
-    try:
-        with open("/proc/self/maps") as fh:
-            libs = {line.split()[-1] for line in fh if "openblas" in line.lower()}
-    except OSError:
-        return
-    for path in sorted(libs):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for name in ("openblas_set_num_threads64_", "openblas_set_num_threads"):
-            fn = getattr(lib, name, None)
-            if fn is not None:
-                fn(1)
-                break
 
 
 class SampleWorker:
