@@ -224,17 +224,24 @@ class Perception:
         keeps the thin bands and edge pixels superpixels drop): a box's edge or corner, a
         ripple, a rock or the image border hiding part of it leaves that outline inside the
         circle. Where that outline (bbox `raw_bbox`) reaches well beyond the refined region,
-        the target-coloured pixels hold a neighbour the superpixels cut away (a reddish
-        object touching the target), and the refined region's outline is fitted instead.
-        Failing a circle, the centre of the disc a straight cut's uncut extent implies."""
+        it may hold a reddish neighbour touching the target that the superpixels cut away:
+        the refined region's outline is fitted too, and the circle a larger share of its
+        own outline lies on wins (a dropped band of the ball keeps the first, a merged
+        neighbour's straight edges lose it). Failing a circle, the centre of the disc a
+        straight cut's uncut extent implies."""
         if not self.model.round_target:
             return ref.center_px
+        arc = arc_circle(outline, image_size)
         x0, y0, x1, y1 = ref.bbox
         pad = max(2.0, 0.2 * max(x1 - x0 + 1, y1 - y0 + 1))
         r0, q0, r1, q1 = raw_bbox
         if r0 < x0 - pad or q0 < y0 - pad or r1 > x1 + pad or q1 > y1 + pad:
-            outline = ref.outline_px
-        arc = arc_circle(outline, image_size)
+            # the target-coloured pixels reach well beyond the refined region: a band of
+            # the ball the superpixels dropped, or a reddish neighbour touching it. The
+            # ball's circle is the one more of its outline lies on
+            alt = arc_circle(ref.outline_px, image_size)
+            if alt is not None and (arc is None or _support(alt) > _support(arc)):
+                arc = alt
         if arc is not None:
             return arc.center_px
         c = cut_disc_centre(ref.bbox, ref.outline_px)
@@ -344,3 +351,8 @@ def _check_image(img: np.ndarray) -> np.ndarray:
     if img.dtype != np.uint8:
         raise ValueError(f"frame.image must be uint8 RGB, got dtype {img.dtype}")
     return img
+
+
+def _support(arc) -> float:
+    """Share of an outline's points (image border left out) on its fitted circle."""
+    return arc.n_on / max(arc.n_points, 1)

@@ -121,11 +121,23 @@ def _xy(distance_m, azimuth_deg):
 # -- search: every placement found, bearing and body within the budget -----------------
 
 
+#: the 20-a-scene study's hardest hidden placements, run whatever SIL_PLACEMENTS says: flat
+#: 7 shows a cap above a box, flat 19 a ball behind a box's corner whose thin strip the
+#: superpixels drop (0.53 and 0.39 deg of bearing error with a centre from the visible
+#: part's extent or from the refined region's outline; 0.16 and 0.04 deg now)
+HARD_OF_20 = {"flat": (7, 19)}
+
+
 def _placements():
     out = []
     for scene in ("flat", "sand"):
-        for p in placements(compile_scene(load_scene(scene), 0), N_PLACEMENTS, 0):
+        compiled = compile_scene(load_scene(scene), 0)
+        for p in placements(compiled, N_PLACEMENTS, 0):
             out.append(pytest.param(scene, p, id=f"{scene}-{p['index']}-{p['kind']}"))
+        if N_PLACEMENTS != 20:
+            for p in placements(compiled, 20, 0):
+                if p["index"] in HARD_OF_20.get(scene, ()):
+                    out.append(pytest.param(scene, p, id=f"{scene}-{p['index']}of20-{p['kind']}"))
     return out
 
 
