@@ -240,7 +240,7 @@ class Perception:
             # the ball the superpixels dropped, or a reddish neighbour touching it. The
             # ball's circle is the one more of its outline lies on
             alt = arc_circle(ref.outline_px, image_size)
-            if alt is not None and (arc is None or _support(alt) > _support(arc)):
+            if alt is not None and (arc is None or alt.support > arc.support):
                 arc = alt
         if arc is not None:
             return arc.center_px
@@ -351,8 +351,3 @@ def _check_image(img: np.ndarray) -> np.ndarray:
     if img.dtype != np.uint8:
         raise ValueError(f"frame.image must be uint8 RGB, got dtype {img.dtype}")
     return img
-
-
-def _support(arc) -> float:
-    """Share of an outline's points (image border left out) on its fitted circle."""
-    return arc.n_on / max(arc.n_points, 1)

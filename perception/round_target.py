@@ -106,6 +106,11 @@ class ArcCircle:
     n_on: int
     n_points: int
 
+    @property
+    def support(self) -> float:
+        """Share of the outline's points (image border left out) on the circle."""
+        return self.n_on / max(self.n_points, 1)
+
 
 def arc_circle(
     outline: np.ndarray,

@@ -50,12 +50,6 @@ TERRAIN_EPS_M = 1e-3
 HIT_EPS_M = 1e-3
 #: silhouettes taller than this (px) are counted by area, not row by row
 _MAX_ROWS = 8192
-#: a matrix product of m*n*k below this runs on the calling thread in OpenBLAS (numpy's
-#: BLAS here: SMP_THRESHOLD_MIN 65536 x GEMM_MULTITHREAD_THRESHOLD 4); a bigger one wakes
-#: its threads, which then spin and slow what follows: in `chameleon bench` the realistic
-#: rig's remap and sensor ran ~1 ms a 640x480 frame slower after the rays' product
-#: (OPENBLAS_NUM_THREADS=1 took its overhead from 21 % to 13 %). The rays go in chunks.
-_BLAS_ONE_THREAD_MNK = 65536 * 4
 _GROUND_MATERIALS = ("ground",)
 
 
@@ -113,6 +107,8 @@ class _TargetGeometry:
     vertices: np.ndarray  # Nx3 world (m)
     plane_n: np.ndarray  # Fx3 outward unit normals of the convex mesh's faces
     plane_c: np.ndarray  # F: n . x <= c inside
+    centre: np.ndarray  # (3,) world (m): the mesh is built around it
+    radius_m: float  # of the bounding sphere about `centre`
 
 
 _PLANE_CACHE: list = [None, None]
@@ -131,9 +127,11 @@ def _target_geometry(scene: CompiledScene, target_world: np.ndarray) -> _TargetG
         n = n[ok] / norm[ok, None]
         c = np.einsum("ij,ij->i", n, tri[ok, 0])
         n[c < 0] *= -1  # outward: the convex mesh contains its centre
-        _PLANE_CACHE[:] = [key, (part.vertices @ R.T, n, np.abs(c))]
-    V, n, c = _PLANE_CACHE[1]
-    return _TargetGeometry(V + target_world, n, c + n @ target_world)
+        V = part.vertices @ R.T
+        _PLANE_CACHE[:] = [key, (V, n, np.abs(c), float(np.linalg.norm(V, axis=1).max()))]
+    V, n, c, radius = _PLANE_CACHE[1]
+    centre = np.asarray(target_world, float)
+    return _TargetGeometry(V + centre, n, c + n @ centre, centre, radius)
 
 
 @dataclass(frozen=True)
@@ -353,19 +351,11 @@ def _convex_entry(geo: _TargetGeometry, o: np.ndarray, d: np.ndarray) -> np.ndar
     n, num = geo.plane_n[outside], num[outside]
     # for a plane the camera is outside of, a ray moving away from it crosses it behind
     # the camera (t < 0), so no mask is needed: the largest crossing is the entry
-    if len(d) == 0:
-        return np.zeros(0)
-    d32, nT = d.astype(np.float32), np.ascontiguousarray(n.T, dtype=np.float32)
-    rows = max(1, _BLAS_ONE_THREAD_MNK // (3 * nT.shape[1]))
-    nd = np.concatenate(  # N x F; float32: um at 10 m
-        [d32[i : i + rows] @ nT for i in range(0, len(d32), rows)]
-    )
+    nd = d.astype(np.float32) @ n.T.astype(np.float32)  # N x F; float32: um at 10 m
     nd += np.float32(1e-30)  # an exact -0.0 would give +inf
     t_in = (num.astype(np.float32)[None] / nd).max(axis=1).astype(np.float64)
-    centre = geo.vertices.mean(axis=0)
-    radius = float(np.linalg.norm(geo.vertices - centre, axis=1).max())
-    t_far = float(np.linalg.norm(centre - o)) + radius
-    t_in = np.where(t_in > t_far, np.clip(d @ (centre - o), 0.0, t_far), t_in)
+    t_far = float(np.linalg.norm(geo.centre - o)) + geo.radius_m
+    t_in = np.where(t_in > t_far, np.clip(d @ (geo.centre - o), 0.0, t_far), t_in)
     return np.where(t_in > 0, t_in, np.inf)
 
 

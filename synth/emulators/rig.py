@@ -52,6 +52,7 @@ from hw.spec import SIDES, RigSpec
 from hw.transforms import invert_T, make_T
 from synth.actuators import Axis
 from synth.backend import RenderView, make_backend
+from synth.blas_threads import blas_on_own_thread
 from synth.body import Body
 from synth.emulators.base import RoboClawEmulator
 from synth.emulators.mjpeg import MjpegServer
@@ -195,6 +196,7 @@ class EmulatedRig:
     ):
         if ptz not in PTZ_KINDS:
             raise ValueError(f"ptz must be one of {', '.join(PTZ_KINDS)}, got {ptz!r}")
+        blas_on_own_thread()  # small products: BLAS threads only spin (synth.blas_threads)
         self.dir = Path(directory)
         self.spec = spec or RigSpec()
         self.mode = self.spec.sensor.mode(resolution)
