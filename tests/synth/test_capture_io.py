@@ -95,3 +95,31 @@ def test_truth_and_reported_agree_under_ideal_and_project_with_cv2(tmp_path, two
     assert cap.frames["left"].seq == b["left"].seq
     assert cap.truths["left"].intrinsics == bt["left"].intrinsics
     assert read_capture(tmp_path, with_truth=False).truths == {}
+
+
+def _stdlib_compact(doc):
+    """The layout by the standard library's own indenter, each list of scalars then put
+    on one line (the reference for dumps_compact)."""
+    import re
+
+    text = json.dumps(doc, indent=1, allow_nan=False)
+    return re.sub(r"\[[^\[\]{}]*\]", lambda m: " ".join(m.group(0).split()), text)
+
+
+def test_dumps_compact_matches_the_standard_indenter(two_captures):
+    from synth.capture_io import capture_json, dumps_compact
+
+    frames, truth = two_captures[0][:2]
+    docs = [
+        capture_json(frames, {"scene": "flat", "seed": 0}, truth),
+        {"a": [], "b": {}, "c": [[], [1, 2.5e-300, -0.0], {"x": [True, None, "s"]}]},
+        {"n": None, 1: "int key", 2.5: [1], True: [], "list of dicts": [{"k": 1}, {}]},
+        [1, [2, [3, [4]]], "top-level list"],
+        "a string",
+        3.25,
+    ]
+    for doc in docs:
+        assert dumps_compact(doc) == _stdlib_compact(doc)
+        assert json.loads(dumps_compact(doc)) == json.loads(json.dumps(doc))
+    with pytest.raises(ValueError):
+        dumps_compact({"x": [float("nan")]})
