@@ -7,6 +7,11 @@ take the cores that llvmpipe's rasteriser, the lens warp and the sensor model ne
 
 from __future__ import annotations
 
+import sys
+
+#: len(sys.modules) when the loaded libraries were last looked through
+_modules_seen = -1
+
 
 def blas_on_own_thread() -> None:
     """Have OpenBLAS (numpy's and scipy's bundled copies, where loaded) compute on the
@@ -14,10 +19,16 @@ def blas_on_own_thread() -> None:
     bake's vertex transforms) and took ~8 ms of a second core per 640x480 sample, as
     much as a tenth of the worker's own CPU (measured: 72 -> 62 ms of process CPU a
     sample), and a SimRig's realistic frames ~10 % of their time. Set at run time, as numpy
-    is loaded before; for the whole process (a copy loaded later needs another call).
+    is loaded before; for the whole process. A copy loads with the module that imports it,
+    so a call after no new import returns at once (looking through the process's
+    libraries took ~3 ms, which every SimRig of a dataset worker paid).
     """
+    global _modules_seen
     import ctypes
 
+    if len(sys.modules) == _modules_seen:
+        return
+    _modules_seen = len(sys.modules)
     try:
         with open("/proc/self/maps") as fh:
             libs = {line.split()[-1] for line in fh if "openblas" in line.lower()}
