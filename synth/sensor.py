@@ -220,18 +220,19 @@ class SensorModel:
                 if n < _BANK_SIZE
                 else (rng.standard_normal(e.shape, dtype=np.float32))
             )
-            np.maximum(e, 0, out=e)
+            _max_scalar(e, 0.0)
             # e += sqrt(e + read_var) * z, in place (the same float32 operations)
             shot = e + self._read_var
             np.sqrt(shot, out=shot)
             shot *= z
             e += shot
         if self._well_clips:
-            np.minimum(e, self._well_sum, out=e)
+            _min_scalar(e, self._well_sum)
         # clip(e * to_code + 0.5, 0, levels), in place
         e *= self._to_code
         e += np.float32(0.5)
-        np.clip(e, 0, self.levels, out=e)
+        _max_scalar(e, 0.0)
+        _min_scalar(e, self.levels)
         return e.astype(np.uint16)
 
     def apply(self, radiance: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -240,6 +241,24 @@ class SensorModel:
         if self.jpeg_quality:
             img = jpeg_round_trip(img, self.jpeg_quality)
         return img
+
+
+def _flat2d(a: np.ndarray) -> np.ndarray:
+    """A C-contiguous float32 array as one 2-D OpenCV single-channel matrix (a view)."""
+    return a.reshape(a.shape[0], -1)
+
+
+def _max_scalar(a: np.ndarray, v: float) -> None:
+    """a = max(a, v) in place (float32, no NaN): OpenCV's, ~3x numpy 1.26's np.maximum
+    against a scalar, with the same values (max is exact)."""
+    f = _flat2d(a)
+    cv2.max(f, float(v), dst=f)
+
+
+def _min_scalar(a: np.ndarray, v: float) -> None:
+    """a = min(a, v) in place, as `_max_scalar`."""
+    f = _flat2d(a)
+    cv2.min(f, float(v), dst=f)
 
 
 _SHARED: dict = {}
