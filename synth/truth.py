@@ -81,10 +81,13 @@ def target_truth(
         mask = np.asarray(mask, bool)
         if mask.shape != (intr.height, intr.width):
             raise ValueError(f"mask shape {mask.shape} != image ({intr.height}, {intr.width})")
-        ys, xs = np.nonzero(mask)
-        visible = len(xs) > 0
-        bbox = (int(xs.min()), int(ys.min()), int(xs.max()), int(ys.max())) if visible else None
-        fraction = len(xs) / max(sil.total_px, len(xs)) if visible else 0.0
+        # the mask's pixel count and extent by OpenCV (~10x np.nonzero on 640x480)
+        m8 = np.ascontiguousarray(mask).view(np.uint8)
+        n = int(cv2.countNonZero(m8))
+        visible = n > 0
+        x, y, w, h = cv2.boundingRect(m8)
+        bbox = (int(x), int(y), int(x + w - 1), int(y + h - 1)) if visible else None
+        fraction = n / max(sil.total_px, n) if visible else 0.0
     else:
         fraction, bbox = _cast_fraction(scene, geo, sil, T_world_cam, intr)
         visible = bbox is not None

@@ -84,6 +84,9 @@ def _compare(scene, seed):
         for kind, T, intr, t in _views(scene, seed):
             out = backend.render(RenderView(T, intr, make_T(t=t), want_mask=True))
             by_mask = target_truth(scene, t, np.eye(4), T, intr, out.mask)
+            ys, xs = np.nonzero(out.mask)  # the mask's own extent, by numpy
+            want = (xs.min(), ys.min(), xs.max(), ys.max()) if len(xs) else None
+            assert by_mask.bbox_px == want and by_mask.visible == (len(xs) > 0)
             cheap = target_truth(scene, t, np.eye(4), T, intr)
             part = scene.target_part
             V = part.vertices @ part.T_world_part[:3, :3].T + t
