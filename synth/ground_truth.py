@@ -43,7 +43,10 @@ class FrameTruth:
     `T_world_robot` is the true pose (vibration included), `T_world_cam` the true camera
     pose, `joints` the true joint state and `intrinsics` the true camera model the renderer
     used; `target` the target in this image, `target_position_world_m` its true centre (m).
-    `mask` and `depth_m` only when asked for (TruthRequest).
+    `mask`, `depth_m` and `instance_ids` (HxW uint16: the `MeshPart.object_index` of the
+    surface each output pixel sees, 0 for the sky; see synth.backend.RenderOutput) only
+    when asked for (TruthRequest); all three on the output frame's pixel grid, through the
+    lens and the exposure as the image was drawn.
     """
 
     T_world_robot: np.ndarray
@@ -55,24 +58,27 @@ class FrameTruth:
     joints: JointState | None = None
     intrinsics: Intrinsics | None = None
     T_robot_cam: np.ndarray | None = None
+    instance_ids: np.ndarray | None = None
 
     def light(self) -> FrameTruth:
-        """The same truth without the mask and depth images."""
-        return replace(self, mask=None, depth_m=None)
+        """The same truth without the mask, depth and instance images."""
+        return replace(self, mask=None, depth_m=None, instance_ids=None)
 
 
 @dataclass(frozen=True)
 class TruthRequest:
     """What ground truth the simulator should compute for each frame. Closed loops ask for
-    the cheap part only (`target`); masks and depth cost a render pass each."""
+    the cheap part only (`target`); masks, depth and instance ids cost read-backs and
+    warps (and with pyrender a mask a source render at twice the resolution)."""
 
     target: bool = True
     mask: bool = False
     depth: bool = False
+    instances: bool = False
 
     @property
     def any(self) -> bool:
-        return self.target or self.mask or self.depth
+        return self.target or self.mask or self.depth or self.instances
 
 
 def frame_key(frame_or_key: Frame | tuple[str, int]) -> tuple[str, int]:
@@ -95,7 +101,7 @@ class TruthStore:
 
     def put(self, key: tuple[str, int], truth: FrameTruth) -> None:
         self._store[key] = truth
-        if truth.mask is not None or truth.depth_m is not None:
+        if any(a is not None for a in (truth.mask, truth.depth_m, truth.instance_ids)):
             self._with_images.append(key)
             while len(self._with_images) > self.max_images:
                 old = self._with_images.pop(0)

@@ -540,7 +540,14 @@ class SimRig(Rig):
         plan = self._rt.warp_plan(intr_true, self._knot_rotations(side, exp.tick), exp.stamp_s)
         out = render_warped(
             self.backend,
-            RenderView(T_world_cam, intr_true, make_T(t=exp.target_world_m), want.depth, want.mask),
+            RenderView(
+                T_world_cam,
+                intr_true,
+                make_T(t=exp.target_world_m),
+                want.depth,
+                want.mask,
+                want.instances,
+            ),
             plan,
             supersample_mask=self._backend_name == "pyrender",
         )
@@ -578,6 +585,7 @@ class SimRig(Rig):
                     joints=joints_true,
                     intrinsics=intr_true,
                     T_robot_cam=T_robot_cam_true,
+                    instance_ids=out.instance_ids if want.instances else None,
                 ),
             )
         return Frame(

@@ -6,32 +6,27 @@ issue 8); code that changes with the simulator's API changes here only.
 
 from __future__ import annotations
 
-import numpy as np
-
 from synth.backend import Backend, RenderOutput, RenderView
 
 
 class SessionBackend(Backend):
-    """Forwards to a worker's long-lived renderer, asks it for instance ids on every view
-    and keeps them by camera pose; closing it leaves the renderer open."""
+    """Forwards to a worker's long-lived renderer and times it; closing it leaves the
+    renderer open."""
 
     def __init__(self, inner: Backend):
         super().__init__(inner.scene)
         self.inner = inner
         self.name = inner.name
-        self.instances: dict[bytes, np.ndarray] = {}
         self.render_s = 0.0  # time spent in the bare renderer
         self.render_cpu_s = 0.0  # CPU time of this thread in it (llvmpipe rasterises here)
 
     def render(self, view: RenderView) -> RenderOutput:
         import time
-        from dataclasses import replace
 
         t0, c0 = time.perf_counter(), time.thread_time()
-        out = self.inner.render(replace(view, want_instances=True))
+        out = self.inner.render(view)
         self.render_s += time.perf_counter() - t0
         self.render_cpu_s += time.thread_time() - c0
-        self.instances[np.asarray(view.T_world_cam, float).tobytes()] = out.instance_ids
         return out
 
     def close(self) -> None:  # the worker closes the real renderer
@@ -65,18 +60,12 @@ def make_rig(job, spec, compiled, view, renderer: Backend):
     )
 
 
-def capture_sample(rig, backend: SessionBackend):
-    """One stereo exposure of `rig` (a synth.sim_rig.SimRig not yet rendered with) drawn by
-    the worker's renderer: (frames by camera as the rig reported them, truth by camera
-    (synth.ground_truth.FrameTruth with the target's truth, mask and depth), instance ids
-    by camera)."""
+def capture_sample(rig):
+    """One stereo exposure of `rig` (a synth.sim_rig.SimRig not yet rendered with): (frames
+    by camera as the rig reported them, truth by camera: synth.ground_truth.FrameTruth
+    with the target's truth, mask, depth and instance ids, all on the frame's pixels)."""
     from hw.spec import SIDES
     from synth.ground_truth import TruthRequest
 
-    request = TruthRequest(target=True, mask=True, depth=True)
-    frames, truth = rig.capture_truth(SIDES, request)
-    ids = {
-        side: backend.instances[np.asarray(t.T_world_cam, float).tobytes()]
-        for side, t in truth.items()
-    }
-    return frames, truth, ids
+    request = TruthRequest(target=True, mask=True, depth=True, instances=True)
+    return rig.capture_truth(SIDES, request)

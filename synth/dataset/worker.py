@@ -248,7 +248,8 @@ class SampleWorker:
         session = SessionBackend(self._backend)
         target_at = self._compiled.with_target_at(view.target_position_m)
         rig = make_rig(job, self.spec, target_at, view, session)
-        frames, truth, ids = capture_sample(rig, session)
+        frames, truth = capture_sample(rig)
+        ids = {side: t.instance_ids for side, t in truth.items()}
         t2, c2 = time.perf_counter(), time.thread_time()
         self.cpu_s["scene"] += c1 - c0
         self.cpu_s["render"] += session.render_cpu_s

@@ -13,8 +13,10 @@ one pinhole render made at a reference time (the frame's middle): the pixel's
 undistorted ray, turned by the camera's rotation from its own time to the reference
 time, projected with the pinhole. `render_warped` renders that pinhole view (with a
 margin wide enough for every map, so nothing is clamped at the border) and remaps
-radiance (bilinear, averaged over the samples: the blur), mask and depth (nearest
-neighbour, at the middle sample) consistently.
+radiance (bilinear, averaged over the samples: the blur), mask (bilinear, then a half
+threshold), depth and instance ids (nearest neighbour), the last three at the middle
+sample, consistently: an output pixel's instance id is the target's exactly where the
+warped mask is set.
 
 What the warp leaves out: the camera's translation during the exposure and the target's
 own motion (parallax of a few millimetres of travel, negligible at metres of range), and
@@ -38,6 +40,7 @@ from scipy.spatial.transform import Rotation
 
 from hw.optics import Intrinsics
 from synth.backend import Backend, RenderOutput, RenderView
+from synth.compiled import INDEX_TARGET
 
 #: margins of the pinhole render are rounded up to this many pixels (few distinct sizes,
 #: so the renderer rarely rebuilds its framebuffers). 1 px steps would save ~1 % of a
@@ -307,7 +310,56 @@ def apply_warp(plan: WarpPlan, src: RenderOutput) -> RenderOutput:
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=float("inf"),
         )
-    return RenderOutput(radiance=np.ascontiguousarray(radiance), depth_m=depth, mask=mask)
+    ids = None
+    if src.instance_ids is not None:
+        src_ids = np.ascontiguousarray(src.instance_ids, dtype=np.uint16)
+        ids = cv2.remap(
+            src_ids, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+        )
+        if mask is not None:
+            _target_ids_on_mask(ids, depth, mask, src, mx, my)
+    return RenderOutput(
+        radiance=np.ascontiguousarray(radiance), depth_m=depth, mask=mask, instance_ids=ids
+    )
+
+
+#: source pixels (dx, dy) around a pixel's nearest one, nearest first (5x5 but the centre)
+_NEIGHBOURS = sorted(
+    ((dx, dy) for dx in range(-2, 3) for dy in range(-2, 3) if dx or dy),
+    key=lambda d: (d[0] ** 2 + d[1] ** 2, d),
+)
+
+
+def _target_ids_on_mask(ids, depth, mask, src: RenderOutput, mx, my) -> None:
+    """Make `ids` (warped by nearest neighbour) say the target exactly where the warped
+    `mask` (bilinear, half threshold: the finer edge) does, in place. At an edge pixel
+    whose nearest source pixel disagrees with the mask, the nearest source pixel within
+    two that agrees gives the pixel its id and, with `depth`, its depth (so an id and its
+    depth always come from one surface); where none does (not seen), the target's id or
+    the sky's."""
+    ys, xs = np.nonzero((ids == INDEX_TARGET) != mask)
+    if not len(ys):
+        return
+    want = mask[ys, xs]
+    src_ids = src.instance_ids
+    h, w = src_ids.shape
+    sx, sy = np.rint(mx[ys, xs]).astype(np.intp), np.rint(my[ys, xs]).astype(np.intp)
+    new_ids = np.where(want, INDEX_TARGET, 0).astype(np.uint16)
+    new_depth = depth[ys, xs] if depth is not None else None
+    open_ = np.ones(len(ys), bool)
+    for dx, dy in _NEIGHBOURS:
+        px, py = np.clip(sx + dx, 0, w - 1), np.clip(sy + dy, 0, h - 1)
+        cand = src_ids[py, px]
+        take = open_ & ((cand == INDEX_TARGET) == want)
+        new_ids[take] = cand[take]
+        if new_depth is not None:
+            new_depth[take] = src.depth_m[py[take], px[take]]
+        open_ &= ~take
+        if not open_.any():
+            break
+    ids[ys, xs] = new_ids
+    if depth is not None:
+        depth[ys, xs] = new_depth
 
 
 def render_warped(
@@ -330,6 +382,7 @@ def render_warped(
             radiance=cv2.blur(src.radiance, (2, 2)),
             depth_m=src.depth_m,
             mask=cv2.blur(src.mask.astype(np.float32), (2, 2)),
+            instance_ids=src.instance_ids,
         )
         return apply_warp(plan, src)
     src = backend.render(dataclasses.replace(view, intrinsics=plan.source))

@@ -40,6 +40,16 @@ def dataset(tmp_path_factory, small_config):
     return out
 
 
+@pytest.fixture(scope="module")
+def realistic_dataset(tmp_path_factory, small_config):
+    """The same set under the realistic profile (`dataset`'s default): lens distortion and
+    motion warp the frames, so masks, depth and instance ids must follow them."""
+    out = tmp_path_factory.mktemp("ds") / "realistic"
+    args = ["dataset", *ARGS[:-2], "--config", str(small_config), "--count", str(N)]
+    assert main([*args, "--realism", "realistic", "--out", str(out)]) == 0
+    return out
+
+
 def _args(cfg, count=N):
     return ["dataset", *ARGS, "--config", str(cfg), "--count", str(count)]
 
@@ -70,9 +80,11 @@ def test_manifest_lists_every_file_with_its_sha256(dataset):
     assert main(["dataset", "--verify", str(dataset)]) == 0
 
 
-def test_coco_loads_in_pycocotools_and_matches_the_masks(dataset):
+@pytest.mark.parametrize("profile", ["ideal", "realistic"])
+def test_coco_loads_in_pycocotools_and_matches_the_masks(profile, request):
     from pycocotools.coco import COCO
 
+    dataset = request.getfixturevalue("dataset" if profile == "ideal" else "realistic_dataset")
     coco = COCO(str(dataset / "coco.json"))
     names = {c["name"] for c in coco.loadCats(coco.getCatIds())}
     assert names == {"target", "distractor", "rock", "terrain"}
@@ -82,6 +94,7 @@ def test_coco_loads_in_pycocotools_and_matches_the_masks(dataset):
         path = dataset / img["file_name"]
         assert path.is_file() and _png(path).shape[:2] == (img["height"], img["width"])
         ids = _png(path.with_name(path.stem + "_instances.png"))
+        assert ids.shape == (img["height"], img["width"])
         target_mask = _png(path.with_name(path.stem + "_mask.png")) > 0
         anns = coco.loadAnns(coco.getAnnIds(imgIds=img["id"]))
         got_target = False
@@ -99,7 +112,9 @@ def test_coco_loads_in_pycocotools_and_matches_the_masks(dataset):
     assert {"target", "terrain", "distractor"} <= seen_kinds
 
 
-def test_instance_and_semantic_masks_agree_with_depth_and_legend(dataset):
+@pytest.mark.parametrize("profile", ["ideal", "realistic"])
+def test_instance_and_semantic_masks_agree_with_depth_and_legend(profile, request):
+    dataset = request.getfixturevalue("dataset" if profile == "ideal" else "realistic_dataset")
     for sdir in sorted((dataset / "samples").iterdir()):
         doc = json.loads((sdir / "sample.json").read_text())
         cat = {e["id"]: e["category_id"] for e in doc["legend"]}
@@ -107,6 +122,7 @@ def test_instance_and_semantic_masks_agree_with_depth_and_legend(dataset):
             ids = _png(sdir / f"{side}_instances.png")
             sem = _png(sdir / f"{side}_semantic.png")
             depth = _png(sdir / f"{side}_depth.png")
+            assert ids.shape == sem.shape == depth.shape == _png(sdir / f"{side}.png").shape[:2]
             # the sky (id 0) is where nothing was hit; every object pixel has a depth
             assert np.array_equal(ids == 0, depth == 0)
             lut = np.zeros(256, np.uint8)

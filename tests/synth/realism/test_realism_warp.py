@@ -219,3 +219,65 @@ def test_margins_cover_the_map_and_only_grow_per_rig():
         for p in (plan_warp(K, None, record) for K in (wide, narrow))
     }
     assert len(sizes) == 1 and record[(640, 480)] == plan_warp(wide).margins[:2]
+
+
+def test_warped_instance_ids_follow_opencv_distortion_and_the_mask(flat_scene):
+    """Instance ids through the lens warp (the supersampled source a mask asks for): each
+    output pixel's id is the one a pinhole render shows at the pixel OpenCV's
+    cv2.undistortPoints maps it to, but at object edges (the two sample the scene at
+    points up to a pixel apart), and the target's id is exactly the warped mask."""
+    from synth.compiled import INDEX_TARGET
+    from synth.dataset.labels import label_parts
+    from synth.pyrender_backend import PyrenderBackend
+    from synth.scene import target_rest_position
+
+    K = _intr("320x240", 6.0, (-0.12, 0.03, 0.0, 0.0, 0.0))
+    pinhole = Intrinsics(K.width, K.height, K.fx, K.fy, K.cx, K.cy, 6.0, K.pixel_m)
+    scene, _ = label_parts(flat_scene)  # every part its own instance id
+    b = PyrenderBackend(scene)
+    try:
+        agree, edges = [], []
+        for i, (x, y) in enumerate(((2.2, 0.4), (3.0, -0.9), (1.6, 1.2))):
+            t = np.array(target_rest_position(scene, x, y))
+            cam = np.array([0.0, 0.0, 0.55])
+            f = (t - cam) / np.linalg.norm(t - cam)
+            xa = np.cross(f, [0.0, 0.0, 1.0])
+            xa /= np.linalg.norm(xa)
+            T_wc = make_T(np.stack([xa, np.cross(f, xa), f], axis=1), cam)
+            T_t = make_T(t=t)
+            # the target off-centre, where distortion moves it several pixels
+            T_wc = yawed(T_wc, (-1) ** i * 0.25)
+            warped = render_warped(
+                b, RenderView(T_wc, K, T_t, want_mask=True, want_instances=True), plan_warp(K)
+            )
+            ref = b.render(RenderView(T_wc, pinhole, T_t, want_instances=True)).instance_ids
+            ids = warped.instance_ids
+            assert ids.shape == (K.height, K.width) and ids.dtype == np.uint16
+            assert np.array_equal(ids == INDEX_TARGET, warped.mask)
+            assert warped.mask.sum() > 50
+            u, v = np.meshgrid(np.arange(K.width, dtype=float), np.arange(K.height, dtype=float))
+            n = cv2.undistortPointsIter(
+                np.stack([u.ravel(), v.ravel()], 1)[:, None],
+                K.K,
+                np.asarray(K.dist),
+                None,
+                None,
+                (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12),
+            ).reshape(-1, 2)
+            pu = np.rint(n[:, 0] * K.fx + K.cx).astype(int)
+            pv = np.rint(n[:, 1] * K.fy + K.cy).astype(int)
+            inside = (pu >= 0) & (pu < K.width) & (pv >= 0) & (pv < K.height)
+            expect = ref[pv[inside], pu[inside]]
+            got = ids.ravel()[inside]
+            # a pixel next to another object in the reference is an edge pixel
+            ref_edge = cv2.dilate(ref, np.ones((3, 3), np.uint8)) != cv2.erode(
+                ref, np.ones((3, 3), np.uint8)
+            )
+            at_edge = ref_edge[pv[inside], pu[inside]]
+            agree.append(float(np.mean(got[~at_edge] == expect[~at_edge])))
+            edges.append(float(np.mean(at_edge)))
+            assert len(np.unique(expect)) >= 3  # target, ground and more in view
+    finally:
+        b.close()
+    # measured: 1.0, 1.0 and 0.99999 off the edges (the edges: 1.6-2.1 % of the pixels)
+    assert min(agree) >= 0.999, (agree, edges)
