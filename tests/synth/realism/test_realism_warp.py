@@ -59,6 +59,12 @@ def test_undistortion_inverts_opencv_projection():
     assert np.abs(uv.reshape(-1, 2) - grid).max() < 1e-6
 
 
+def test_a_lens_that_folds_the_image_over_is_refused():
+    # r (1 - 2 r^2) peaks at r_d = 0.27, short of this view's corners (r_d ~ 0.43)
+    with pytest.raises(ValueError, match="folds the image over"):
+        undistort_normalised(_intr("640x480", 6.0, (-2.0, 0.0, 0.0, 0.0, 0.0)))
+
+
 @pytest.mark.parametrize("resolution", ["320x240", "640x480"])
 @pytest.mark.parametrize(
     "dist", [(-0.05, 0.0, 0, 0, 0), (-0.12, 0.03, 0, 0, 0), (0.06, 0.0, 0, 0, 0)]
