@@ -2,7 +2,7 @@
 writer adds (simulation, truth, instance ids, COCO, checksums, PNGs, fsyncs) to the bare
 renderer; and --workers 2 against one worker with pyrender.
 
-    python benchmarks/bench_dataset.py [--samples N] [--blender-samples N] [--quick]
+    python benchmarks/bench_dataset.py [--samples N] [--blender-samples N] [--realism P]
 
 For each backend each sample is made by the dataset writer (one process, the default
 config) and its camera views are then rendered again by the bare renderer alone (radiance
@@ -47,7 +47,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def _job(out, backend, preset, resolution, count, threads=0):
+def _job(out, backend, preset, resolution, count, threads=0, realism="ideal"):
     from synth.dataset.config import load_config
     from synth.dataset.worker import Job
 
@@ -58,7 +58,7 @@ def _job(out, backend, preset, resolution, count, threads=0):
         backend=backend,
         preset=preset,
         resolution=resolution,
-        realism="ideal",
+        realism=realism,
         rig=None,
         config=load_config(),
         count=count,
@@ -88,7 +88,9 @@ def _bare_render_s(out: Path, job, worker, i: int) -> float:
     return total, cpu
 
 
-def bench_backend(backend: str, preset: str, resolution: str, count: int, warmup: int = 0) -> dict:
+def bench_backend(
+    backend: str, preset: str, resolution: str, count: int, warmup: int = 0, realism="ideal"
+) -> dict:
     """The writer and the bare renderer interleaved sample by sample on one warm renderer
     session, so that the load of a shared machine weighs on both alike. The first `warmup`
     samples (the process's start-up: imports, EGL and shaders, the noise bank, ~0.5 s with
@@ -101,7 +103,7 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int, warmup
     cores = len(os.sched_getaffinity(0)) if backend == "blender" else 1
     tmp = Path(tempfile.mkdtemp(prefix="bench-dataset-"))
     try:
-        job = _job(tmp / "set", backend, preset, resolution, warmup + count)
+        job = _job(tmp / "set", backend, preset, resolution, warmup + count, realism=realism)
         prepare(tmp / "set", job, force=False)
         w = SampleWorker(job)
         made = bare = made_cpu = bare_cpu = bare_thread = 0.0
@@ -135,6 +137,7 @@ def bench_backend(backend: str, preset: str, resolution: str, count: int, warmup
         cpu_per, bare_cpu_per = made_cpu / count, bare_cpu / count
         return {
             "resolution": resolution,
+            "realism": realism,
             "samples": count,
             "warmup_samples": warmup,
             "warmup_s": warmup_s,
@@ -254,6 +257,12 @@ def main() -> None:
         "--worker-samples", type=int, default=400, help="samples of the --workers 1/2 runs"
     )
     ap.add_argument("--resolution", default="640x480", help="pyrender resolution")
+    ap.add_argument(
+        "--realism",
+        default="ideal",
+        help="the pyrender rows' realism profile (ideal: the writer's own cost; realistic, "
+        "dataset's default, adds the lens and exposure warp from a 2x source and its sensor)",
+    )
     ap.add_argument("--blender-resolution", default="320x240")
     ap.add_argument("--skip-blender", action="store_true")
     ap.add_argument(
@@ -269,7 +278,9 @@ def main() -> None:
         res["load_average_1min"] = [load0, os.getloadavg()[0]]
         print(json.dumps({"dataset": res}, indent=1, allow_nan=False))
         return
-    res["pyrender"] = bench_backend("pyrender", "draft", a.resolution, a.samples, warmup=1)
+    res["pyrender"] = bench_backend(
+        "pyrender", "draft", a.resolution, a.samples, warmup=1, realism=a.realism
+    )
     if not a.skip_blender:
         res["blender_draft"] = bench_backend(
             "blender", "draft", a.blender_resolution, a.blender_samples
