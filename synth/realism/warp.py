@@ -305,16 +305,17 @@ def _build_plan(
     return WarpPlan(out, source, maps, len(maps) // 2, (ml, mt, mr, mb))
 
 
-def apply_warp(plan: WarpPlan, src: RenderOutput) -> RenderOutput:
-    """Remap a pinhole render of `plan.source` into the output frame."""
+def apply_warp(plan: WarpPlan, src: RenderOutput, mask: np.ndarray | None = None) -> RenderOutput:
+    """Remap a pinhole render of `plan.source` into the output frame. `mask`: the output's
+    target mask made elsewhere (`render_warped`'s supersampled one) instead of `src`'s."""
     acc = None
     for m1, m2 in plan.fixed_maps():
         img = cv2.remap(src.radiance, m1, m2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         acc = img if acc is None else acc + img
     radiance = acc if len(plan.maps) == 1 else acc * np.float32(1.0 / len(plan.maps))
     mx, my = plan.maps[plan.mid]
-    mask = depth = None
-    if src.mask is not None:
+    depth = None
+    if mask is None and src.mask is not None:
         # bilinear then a half threshold: the edge lands between source pixels where it
         # belongs (nearest neighbour would jitter it by up to half a source pixel)
         mask = (
@@ -395,25 +396,82 @@ def render_warped(
     """Render `view` (true intrinsics, the camera pose at the reference time) through
     `plan`: the pinhole source view, then the warp. `plan` None renders `view` as is.
 
-    When the view asks for a mask the source is rendered at twice the resolution
-    (`WarpPlan.supersampled`), so that the truth mask is accurate to a fraction of a
-    pixel; the radiance is then area-sampled from it (slightly smoother edges than
-    without a mask: a closed loop that asks for no mask pays no 4x render).
-    `supersample_mask=False` skips that (Blender, whose frames cost seconds)."""
+    When the view asks for a mask, the mask comes from a source at twice the resolution
+    (`WarpPlan.supersampled`, box-filtered 2x2 before the remap), so that it is accurate
+    to a fraction of a pixel; only the window of that source the target's bounding sphere
+    can cover is drawn (`_target_window`), the radiance, depth and ids coming from the
+    source at the output's resolution as without a mask (the image is the same either
+    way). `supersample_mask=False` skips that (Blender, whose frames cost seconds)."""
     if plan is None:
         return backend.render(view)
-    if view.want_mask and supersample_mask:
-        plan = plan.supersampled()
-        src = backend.render(dataclasses.replace(view, intrinsics=plan.source))
-        src = RenderOutput(
-            radiance=cv2.blur(src.radiance, (2, 2)),
-            depth_m=src.depth_m,
-            mask=cv2.blur(src.mask.astype(np.float32), (2, 2)),
-            instance_ids=src.instance_ids,
-        )
-        return apply_warp(plan, src)
-    src = backend.render(dataclasses.replace(view, intrinsics=plan.source))
-    return apply_warp(plan, src)
+    if not (view.want_mask and supersample_mask):
+        return apply_warp(plan, backend.render(dataclasses.replace(view, intrinsics=plan.source)))
+    src = backend.render(dataclasses.replace(view, intrinsics=plan.source, want_mask=False))
+    return apply_warp(plan, src, mask=_supersampled_mask(backend, view, plan))
+
+
+#: the supersampled mask's window is padded by this many of its pixels on every side and
+#: its size rounded up to a multiple of `_WINDOW_STEP_PX` (fewer framebuffer sizes)
+_WINDOW_PAD_PX = 4
+_WINDOW_STEP_PX = 32
+
+
+def _target_window(backend: Backend, view: RenderView, src2: Intrinsics):
+    """(x0, y0, width, height) of the part of the pinhole view `src2` (OpenCV pixels) the
+    target's bounding sphere can cover, padded; (0, 0, 0, 0) where it lies outside the
+    view; None where the sphere reaches the camera's plane (no finite bound: draw it
+    all). Conservative: the bounding box of the projected corners of the cube about the
+    sphere contains the sphere's projection."""
+    target = getattr(backend.scene, "target", None)
+    if target is None:
+        return 0, 0, 0, 0
+    T_cw = np.linalg.inv(np.asarray(view.T_world_cam, float))
+    c = T_cw[:3, :3] @ np.asarray(view.T_world_target, float)[:3, 3] + T_cw[:3, 3]
+    r = 1.02 * target.bounding_radius_m
+    if c[2] - r <= 1e-3:
+        return None
+    corners = c + r * np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    u = src2.fx * corners[:, 0] / corners[:, 2] + src2.cx
+    v = src2.fy * corners[:, 1] / corners[:, 2] + src2.cy
+    x0 = max(int(math.floor(u.min())) - _WINDOW_PAD_PX, 0)
+    y0 = max(int(math.floor(v.min())) - _WINDOW_PAD_PX, 0)
+    x1 = min(int(math.ceil(u.max())) + _WINDOW_PAD_PX + 1, src2.width)
+    y1 = min(int(math.ceil(v.max())) + _WINDOW_PAD_PX + 1, src2.height)
+    if x1 <= x0 or y1 <= y0:
+        return 0, 0, 0, 0
+
+    def grow(lo: int, hi: int, full: int) -> tuple[int, int]:
+        n = min(-(-(hi - lo) // _WINDOW_STEP_PX) * _WINDOW_STEP_PX, full)
+        lo = min(lo, full - n)  # grown to the right, or left where the view ends
+        return lo, n
+
+    x0, w = grow(x0, x1, src2.width)
+    y0, h = grow(y0, y1, src2.height)
+    return x0, y0, w, h
+
+
+def _supersampled_mask(backend: Backend, view: RenderView, plan: WarpPlan) -> np.ndarray:
+    """The output's target mask from the supersampled source: the window of it the
+    target can cover drawn (`_target_window`), box-filtered 2x2 and remapped with the
+    middle sample's map (bilinear, then a half threshold); elsewhere the mask is clear."""
+    sup = plan.supersampled()
+    src2 = sup.source
+    win = _target_window(backend, view, src2)
+    x0, y0, w, h = win if win is not None else (0, 0, src2.width, src2.height)
+    if w == 0:
+        return np.zeros((plan.out.height, plan.out.width), bool)
+    crop = dataclasses.replace(src2, width=w, height=h, cx=src2.cx - x0, cy=src2.cy - y0)
+    out = backend.render(
+        RenderView(view.T_world_cam, crop, view.T_world_target, want_mask=True)
+    )
+    blurred = cv2.blur(out.mask.astype(np.float32), (2, 2))
+    mx, my = sup.maps[sup.mid]
+    if x0 or y0:
+        mx, my = mx - np.float32(x0), my - np.float32(y0)
+    warped = cv2.remap(
+        blurred, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
+    )
+    return warped >= 0.5
 
 
 def blur_samples(

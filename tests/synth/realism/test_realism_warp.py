@@ -287,3 +287,50 @@ def test_warped_instance_ids_follow_opencv_distortion_and_the_mask(flat_scene):
         b.close()
     # measured: 1.0, 1.0 and 0.99999 off the edges (the edges: 1.6-2.1 % of the pixels)
     assert min(agree) >= 0.999, (agree, edges)
+
+
+def test_the_windowed_supersampled_mask_is_the_whole_source_one(flat_scene):
+    """The mask a distorted frame asks for is drawn only in the window of the 2x source the
+    target's bounding sphere can cover (synth.realism.warp._target_window): every target
+    pixel of the whole 2x source lies inside it, and the warped mask is the one from the
+    whole source, near, far and cut by the image's border."""
+    from synth.pyrender_backend import PyrenderBackend
+    from synth.realism.warp import _target_window
+    from synth.scene import target_rest_position
+
+    K = _intr("320x240", 6.0, (-0.12, 0.03, 0.0, 0.0, 0.0))
+    b = PyrenderBackend(flat_scene)
+    try:
+        plan = plan_warp(K)
+        sup = plan.supersampled()
+        differ, sizes = [], []
+        views = ((0.8, 0.1, 0.0), (2.2, 0.4, 0.3), (6.0, -1.0, -0.2), (1.2, -0.3, 0.45))
+        for x, y, yaw in (*views, (2.0, 0.0, 0.55)):  # the last out of view
+            t = np.array(target_rest_position(flat_scene, x, y))
+            cam = np.array([0.0, 0.0, 0.55])
+            f = (t - cam) / np.linalg.norm(t - cam)
+            xa = np.cross(f, [0.0, 0.0, 1.0])
+            xa /= np.linalg.norm(xa)
+            T_wc = yawed(make_T(np.stack([xa, np.cross(f, xa), f], axis=1), cam), yaw)
+            view = RenderView(T_wc, K, make_T(t=t), want_mask=True)
+            got = render_warped(b, view, plan).mask
+            full = b.render(RenderView(T_wc, sup.source, make_T(t=t), want_mask=True)).mask
+            x0, y0, w, h = _target_window(b, view, sup.source)
+            ys, xs = np.nonzero(full)
+            if yaw == 0.55:
+                assert w == 0 and not full.any() and not got.any()
+                continue
+            assert xs.min() >= x0 and xs.max() < x0 + w, (x0, w, xs.min(), xs.max())
+            assert ys.min() >= y0 and ys.max() < y0 + h, (y0, h, ys.min(), ys.max())
+            mx, my = sup.maps[sup.mid]
+            ref = cv2.remap(
+                cv2.blur(full.astype(np.float32), (2, 2)), mx, my, cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_CONSTANT, borderValue=0,
+            ) >= 0.5
+            differ.append(int((got != ref).sum()))
+            sizes.append(int(ref.sum()))
+    finally:
+        b.close()
+    assert min(sizes) > 300 and max(sizes) > 15000  # near and far, two cut by the border
+    # measured: 0 pixels differ in every view
+    assert max(differ) <= 2, (differ, sizes)
