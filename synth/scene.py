@@ -307,16 +307,39 @@ def _parse(data: dict, file: str) -> SceneDef:
 # --- compilation -------------------------------------------------------------------------
 
 
+@functools.lru_cache(maxsize=8)
+def _terrain_grid(centre_m, size_m, cell_m: float, border_fade_m: float):
+    """What a terrain grid of this extent keeps from one seed to the next (read-only):
+    the x and y coordinates (m, 1-D and meshed), the border fade's weight per grid point
+    (None without a fade), the grid's vertices with z = 0 and its faces (CCW from above)."""
+    nx = int(round(size_m[0] / cell_m)) + 1
+    ny = int(round(size_m[1] / cell_m)) + 1
+    x0 = centre_m[0] - size_m[0] / 2
+    y0 = centre_m[1] - size_m[1] / 2
+    xs = x0 + np.arange(nx) * cell_m
+    ys = y0 + np.arange(ny) * cell_m
+    X, Y = np.meshgrid(xs, ys)
+    fade = None
+    if border_fade_m > 0:
+        edge = np.minimum.reduce([X - xs[0], xs[-1] - X, Y - ys[0], ys[-1] - Y])
+        s = np.clip(edge / border_fade_m, 0.0, 1.0)
+        fade = s * s * (3 - 2 * s)
+    V = np.stack([X.ravel(), Y.ravel(), np.zeros(nx * ny)], axis=1)
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    F = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)]).astype(np.int64)
+    for arr in (xs, ys, X, Y, V, F) + (() if fade is None else (fade,)):
+        arr.flags.writeable = False
+    return float(x0), float(y0), xs, ys, X, Y, fade, V, F
+
+
 def terrain_heightfield(t: TerrainDef, seed: int) -> Heightfield:
     """The terrain grid: waves (seeded phases), smooth seeded roughness, border fade."""
     rng = np.random.default_rng([seed, 1])
-    nx = int(round(t.size_m[0] / t.cell_m)) + 1
-    ny = int(round(t.size_m[1] / t.cell_m)) + 1
-    x0 = t.centre_m[0] - t.size_m[0] / 2
-    y0 = t.centre_m[1] - t.size_m[1] / 2
-    xs = x0 + np.arange(nx) * t.cell_m
-    ys = y0 + np.arange(ny) * t.cell_m
-    X, Y = np.meshgrid(xs, ys)
+    x0, y0, xs, ys, X, Y, fade, _, _ = _terrain_grid(
+        t.centre_m, t.size_m, t.cell_m, t.border_fade_m
+    )
     Z = np.zeros_like(X)
     for w in t.waves:
         d = math.radians(w.direction_deg)
@@ -326,11 +349,9 @@ def terrain_heightfield(t: TerrainDef, seed: int) -> Heightfield:
         )
     if t.roughness_m > 0:
         Z += _smooth_noise(rng, X.shape, t.roughness_scale_m / t.cell_m) * t.roughness_m
-    if t.border_fade_m > 0:
-        edge = np.minimum.reduce([X - xs[0], xs[-1] - X, Y - ys[0], ys[-1] - Y])
-        s = np.clip(edge / t.border_fade_m, 0.0, 1.0)
-        Z *= s * s * (3 - 2 * s)
-    return Heightfield(float(x0), float(y0), t.cell_m, t.cell_m, Z)
+    if fade is not None:
+        Z *= fade
+    return Heightfield(x0, y0, t.cell_m, t.cell_m, Z)
 
 
 def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], scale_cells: float):
@@ -343,6 +364,24 @@ def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], scale_cells:
 
 def _terrain_mesh(hf: Heightfield, t: TerrainDef, seed: int) -> MeshPart:
     ny, nx = hf.heights.shape
+    grid = _terrain_grid(t.centre_m, t.size_m, t.cell_m, t.border_fade_m)
+    if (grid[0], grid[1], grid[4].shape, t.cell_m) == (hf.x0, hf.y0, (ny, nx), hf.dx):
+        V, F = grid[7].copy(), grid[8]  # the grid of `t` (the heightfield it made)
+        V[:, 2] = hf.heights.ravel()
+    else:
+        V, F = _grid_mesh(hf)
+    gy, gx = np.gradient(hf.heights, hf.dy, hf.dx)
+    N = np.stack([-gx.ravel(), -gy.ravel(), np.ones(nx * ny)], axis=1)
+    N /= np.linalg.norm(N, axis=1, keepdims=True)
+    rng = np.random.default_rng([seed, 2])
+    var = 1 + t.albedo_variation * _smooth_noise(rng, (ny, nx), 2.0).ravel()
+    albedo = np.clip(np.asarray(t.albedo)[None, :] * var[:, None], 0, 1)
+    return MeshPart("terrain", V, F, N, albedo, "ground")
+
+
+def _grid_mesh(hf: Heightfield) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (m, world) and faces (CCW from above) of any heightfield's grid."""
+    ny, nx = hf.heights.shape
     xs = hf.x0 + np.arange(nx) * hf.dx
     ys = hf.y0 + np.arange(ny) * hf.dy
     X, Y = np.meshgrid(xs, ys)
@@ -350,14 +389,8 @@ def _terrain_mesh(hf: Heightfield, t: TerrainDef, seed: int) -> MeshPart:
     idx = np.arange(nx * ny).reshape(ny, nx)
     a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
     c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    F = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])  # CCW from above
-    gy, gx = np.gradient(hf.heights, hf.dy, hf.dx)
-    N = np.stack([-gx.ravel(), -gy.ravel(), np.ones(nx * ny)], axis=1)
-    N /= np.linalg.norm(N, axis=1, keepdims=True)
-    rng = np.random.default_rng([seed, 2])
-    var = 1 + t.albedo_variation * _smooth_noise(rng, (ny, nx), 2.0).ravel()
-    albedo = np.clip(np.asarray(t.albedo)[None, :] * var[:, None], 0, 1)
-    return MeshPart("terrain", V, F.astype(np.int64), N, albedo, "ground")
+    F = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    return V, F.astype(np.int64)
 
 
 def _skirt_mesh(hf: Heightfield, t: TerrainDef) -> MeshPart:
@@ -389,6 +422,7 @@ def _trimesh():
 
 
 def _shape_mesh(shape: str, size_m: float) -> trimesh.Trimesh:
+    """trimesh's mesh of a shape of size `size_m` (m; the slow reference of _shape_arrays)."""
     trimesh = _trimesh()
     if shape == "sphere":
         return trimesh.creation.icosphere(subdivisions=3, radius=size_m / 2)
@@ -397,8 +431,112 @@ def _shape_mesh(shape: str, size_m: float) -> trimesh.Trimesh:
     return trimesh.creation.cylinder(radius=size_m / 2, height=size_m, sections=32)
 
 
+@functools.lru_cache(maxsize=4)
+def _icosphere_topology(subdivisions: int):
+    """What trimesh's icosphere builds that does not depend on the radius: the
+    icosahedron's vertices, each subdivision's (K, 2) vertex pairs whose midpoints it
+    appends (in trimesh's order), and the final faces (read-only)."""
+    tm = _trimesh()
+    ico = tm.creation.icosahedron()
+    v0, f = np.array(ico.vertices, float), np.array(ico.faces, np.int64)
+    v, pairs = v0, []
+    for _ in range(subdivisions):
+        edges = np.sort(tm.geometry.faces_to_edges(f), axis=1)
+        unique, _inverse = tm.grouping.unique_rows(edges)
+        pairs.append(edges[unique])
+        v, f = tm.remesh.subdivide(v, f)
+    for a in (v0, f, *pairs):
+        a.flags.writeable = False
+    return v0, tuple(pairs), f
+
+
+def _icosphere(subdivisions: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of trimesh.creation.icosphere(subdivisions, radius), with the
+    same arithmetic (so the same bits) but none of trimesh's per-mesh bookkeeping."""
+    v, pairs, faces = _icosphere_topology(subdivisions)
+    radius = float(radius)
+    for p in pairs:
+        v = np.vstack((v, v[p].mean(axis=1)))
+        scalar = np.sqrt(np.dot(v**2, [1, 1, 1]))
+        unit = v / scalar.reshape((-1, 1))
+        v += unit * (radius - scalar).reshape((-1, 1))
+    if not pairs:
+        scalar = np.sqrt(np.dot(v**2, [1, 1, 1]))
+        v = v + (v / scalar.reshape((-1, 1))) * (radius - scalar).reshape((-1, 1))
+    return v, faces
+
+
+@functools.lru_cache(maxsize=4)
+def _unit_shape(shape: str):
+    """trimesh's box or cylinder of size 1 m (vertices, faces, face normals or None), which
+    scales to any size exactly: trimesh builds both as unit coordinates times the size
+    (checked bit for bit in tests/synth/test_scene.py). The box's face normals are
+    trimesh's stored ones, which its vertex normals use."""
+    m = _shape_mesh(shape, 1.0)
+    v, f = np.array(m.vertices, float), np.array(m.faces, np.int64)
+    fn = np.array(m.face_normals, float) if shape == "box" else None
+    for a in (v, f) if fn is None else (v, f, fn):
+        a.flags.writeable = False
+    return v, f, fn
+
+
+def _shape_arrays(shape: str, size_m: float):
+    """(vertices (m, object frame), faces, face normals or None) of `_shape_mesh(shape,
+    size_m)`, the same numbers without building a trimesh."""
+    if shape == "sphere":
+        v, f = _icosphere(3, size_m / 2)
+        return v, f, None
+    v, f, fn = _unit_shape(shape)
+    return v * float(size_m), f, fn
+
+
 def _half_height(shape: str, size_m: float) -> float:
     return size_m / 2
+
+
+def vertex_normals(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]]):
+    """Unit vertex normals of each (vertices, faces, face normals or None) mesh, as trimesh's
+    `Trimesh.vertex_normals` computes them (face normals weighted by the corner angles,
+    Thuerrner & Wuethrich 1998) and with its own triangle helpers, but all meshes in one
+    batch and summed by `np.bincount` instead of a scipy sparse matrix built per mesh
+    (which summed in the same order). `face normals` stands for normals a trimesh holds
+    already (its box's); None computes them from the triangles. Frames as given."""
+    from trimesh import triangles as tt
+    from trimesh import util
+
+    if not meshes:
+        return []
+    sizes = [len(v) for v, _, _ in meshes]
+    starts = np.cumsum([0] + sizes[:-1])
+    V = np.concatenate([np.asarray(v, float) for v, _, _ in meshes])
+    F = np.concatenate(
+        [np.asarray(f, np.int64) + o for (_, f, _), o in zip(meshes, starts, strict=True)]
+    )
+    tri = V[F]
+    fn, valid = tt.normals(tri)
+    if not valid.all():  # trimesh pads degenerate faces' normals with zeros
+        padded = np.zeros((len(F), 3))
+        padded[valid] = fn
+        fn = padded
+    f0 = 0
+    for _, f, given in meshes:
+        if given is not None:
+            fn[f0 : f0 + len(f)] = given
+        f0 += len(f)
+    angles = tt.angles(tri)
+    ok = util.diagonal_dot(fn, fn) > 0.5  # faces without a normal add nothing
+    if not ok.all():
+        F, fn, angles = F[ok], fn[ok], angles[ok]
+    flat = F.ravel()
+    if not angles.all():  # thin faces with zero angles: trimesh's equal weights
+        weight = np.bincount(flat, weights=angles.ravel(), minlength=len(V))
+        angles = np.where(weight[F] > 0.0, angles, 1.0)
+    terms = (angles[:, :, None] * fn[:, None, :]).reshape(-1, 3)
+    summed = np.stack(
+        [np.bincount(flat, weights=terms[:, k], minlength=len(V)) for k in range(3)], axis=1
+    )
+    N = util.unitize(summed)
+    return [N[a : a + n] for a, n in zip(starts, sizes, strict=True)]
 
 
 def mesh_part(
@@ -406,12 +544,26 @@ def mesh_part(
 ) -> MeshPart:
     """A compiled-scene part: `mesh` (object frame, m) with one linear `albedo`, placed at
     world position `pos` (m); `index` is its instance-id class (synth.compiled)."""
-    albedo_v = np.tile(np.asarray(albedo, float), (len(mesh.vertices), 1))
-    return MeshPart(
+    return _part(
         name,
         np.asarray(mesh.vertices, float),
         np.asarray(mesh.faces, np.int64),
         np.asarray(mesh.vertex_normals, float),
+        albedo,
+        material,
+        index,
+        pos,
+        static,
+    )
+
+
+def _part(name, vertices, faces, normals, albedo, material, index, pos, static=True):
+    albedo_v = np.tile(np.asarray(albedo, float), (len(vertices), 1))
+    return MeshPart(
+        name,
+        vertices,
+        faces,
+        normals,
         albedo_v,
         material,
         index,
@@ -438,60 +590,80 @@ def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _rocks(hf: Heightfield, r: RocksDef, keep_clear: list[np.ndarray], seed: int):
+    """Rock placements, each an icosphere with a seeded bump, stretch and yaw: a list of
+    (name, vertices (m, part frame), faces, albedo, centre (m, world)) and their bounding
+    spheres. The draws come in a fixed order per try, so a rejected try shifts nothing."""
     rng = np.random.default_rng([seed, 3])
-    parts, spheres = [], []
+    rocks, spheres = [], []
+    clear = np.array([np.asarray(c, float)[:2] for c in keep_clear]).reshape(-1, 2)
     tries = 0
-    while len(parts) < r.count and tries < 100 * max(r.count, 1):
+    v, faces = _unit_icosphere(2)
+    while len(rocks) < r.count and tries < 100 * max(r.count, 1):
         tries += 1
         x = rng.uniform(*r.region_m[0])
         y = rng.uniform(*r.region_m[1])
         rad = rng.uniform(*r.radius_m)
         p = np.array([x, y])
-        if any(np.linalg.norm(p - c[:2]) < r.keep_clear_m + rad for c in keep_clear):
+        if _too_close(p, clear, r.keep_clear_m + rad):
             continue
-        v, faces = _unit_icosphere(2)
         bump = 1 + 0.25 * np.sin(v @ rng.normal(size=3) * 2.5 + rng.uniform(0, 6))
         scale = np.array([1.0, rng.uniform(0.7, 1.1), rng.uniform(0.45, 0.8)]) * rad
-        m = _trimesh().Trimesh(v * bump[:, None] * scale, faces, process=False)
-        z = float(hf.height_at(x, y)) + 0.25 * scale[2]
         yaw = rng.uniform(0, 2 * math.pi)
-        m.vertices = m.vertices @ rot_z(yaw).T
+        verts = (v * bump[:, None] * scale) @ rot_z(yaw).T
         shade = np.clip(np.asarray(r.albedo) * rng.uniform(0.8, 1.2), 0, 1)
-        parts.append(mesh_part(f"rock{len(parts)}", m, shade, "rock", INDEX_BACKGROUND, (x, y, z)))
+        rocks.append((f"rock{len(rocks)}", verts, faces, shade, x, y, 0.25 * scale[2], rad))
+        clear = np.concatenate([clear, p[None, :]])
+    # the ground under every rock at once (the same arithmetic, element by element)
+    ground = hf.height_at(np.array([rk[4] for rk in rocks]), np.array([rk[5] for rk in rocks]))
+    out = []
+    for (name, verts, faces, shade, x, y, dz, rad), g in zip(rocks, ground, strict=True):
+        z = float(g) + dz
+        out.append((name, verts, faces, shade, (x, y, z)))
         spheres.append((np.array([x, y, z]), float(rad * 1.25)))
         keep_clear.append(np.array([x, y, z]))
-    return parts, spheres
+    return out, spheres
+
+
+def _too_close(p: np.ndarray, centres: np.ndarray, limit: float) -> bool:
+    """Whether any centre (K x 2, m) lies closer to `p` (2,) than `limit` (m), decided as
+    `np.linalg.norm(p - c) < limit` decides it for each (its BLAS dot may round otherwise
+    than a vectorised sum, so those within rounding of the limit are asked that way)."""
+    if not len(centres):
+        return False
+    d = np.sqrt(((centres - p) ** 2).sum(axis=1))
+    if bool((d < limit - 1e-9 * (1 + limit)).any()):
+        return True
+    near = np.flatnonzero(np.abs(d - limit) <= 1e-9 * (1 + limit))
+    return any(np.linalg.norm(p - centres[k]) < limit for k in near)
 
 
 def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
     """Geometry, materials and light of `scene` for `seed` (deterministic)."""
     hf = terrain_heightfield(scene.terrain, seed)
     parts = [_terrain_mesh(hf, scene.terrain, seed), _skirt_mesh(hf, scene.terrain)]
+    # (name, vertices, faces, face normals or None, albedo, material, index, pos, static)
+    meshes = []
     tpos = _ground_position(hf, scene.target)
-    tmesh = _shape_mesh(scene.target.shape, scene.target.size_m)
-    parts.append(
-        mesh_part("target", tmesh, scene.target.albedo, "target", INDEX_TARGET, tpos, static=False)
-    )
+    tv, tf, tfn = _shape_arrays(scene.target.shape, scene.target.size_m)
+    meshes.append(("target", tv, tf, tfn, scene.target.albedo, "target", INDEX_TARGET, tpos, False))
     spheres = []
     keep = [np.zeros(3), np.asarray(tpos)]
     for i, o in enumerate(scene.objects):
         pos = _ground_position(hf, o)
-        parts.append(
-            mesh_part(
-                f"object{i}",
-                _shape_mesh(o.shape, o.size_m),
-                o.albedo,
-                "distractor",
-                INDEX_BACKGROUND,
-                pos,
-            )
+        ov, of, ofn = _shape_arrays(o.shape, o.size_m)
+        meshes.append(
+            (f"object{i}", ov, of, ofn, o.albedo, "distractor", INDEX_BACKGROUND, pos, True)
         )
         rad = TargetInfo(o.shape, o.size_m, pos, o.albedo).bounding_radius_m
         spheres.append((np.asarray(pos, float), rad))
         keep.append(np.asarray(pos, float))
-    rock_parts, rock_spheres = _rocks(hf, scene.rocks, keep, seed)
-    parts += rock_parts
+    rocks, rock_spheres = _rocks(hf, scene.rocks, keep, seed)
+    for name, rv, rf, shade, pos in rocks:
+        meshes.append((name, rv, rf, None, shade, "rock", INDEX_BACKGROUND, pos, True))
     spheres += rock_spheres
+    normals = vertex_normals([(m[1], m[2], m[3]) for m in meshes])
+    for m, n in zip(meshes, normals, strict=True):
+        parts.append(_part(m[0], m[1], m[2], n, m[4], m[5], m[6], m[7], m[8]))
     L = scene.light
     az, el = math.radians(L.sun_azimuth_deg), math.radians(L.sun_elevation_deg)
     sun_dir = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))

@@ -78,3 +78,96 @@ def test_target_rests_on_ground_and_moves(sand_scene):
     np.testing.assert_array_equal(part.T_world_part[:3, 3], [6.0, -1.0, 0.5])
     # the original is untouched
     assert sand_scene.target.position_world_m == (x, y, z)
+
+
+# --- the fast paths of compile_scene against trimesh and the plain loops ------------------
+
+
+def _trimesh_normals(v, f, face_normals=None):
+    import trimesh
+
+    m = trimesh.Trimesh(v, f, process=False)
+    if face_normals is not None:
+        m.face_normals = face_normals
+    return np.asarray(m.vertex_normals)
+
+
+def test_vertex_normals_match_trimesh():
+    import trimesh
+
+    from synth.scene import vertex_normals
+
+    rng = np.random.default_rng(5)
+    ico = trimesh.creation.icosphere(2)
+    meshes = []
+    for _ in range(4):  # bumped, stretched icospheres like the rocks
+        bump = 1 + 0.3 * np.sin(ico.vertices @ rng.normal(size=3) * 2.5)
+        meshes.append((ico.vertices * bump[:, None] * rng.uniform(0.1, 2, 3), ico.faces, None))
+    # a soup with a degenerate face (no normal) and a sliver (zero corner angles)
+    v = rng.normal(size=(8, 3))
+    v[7] = v[5] + 1e-9 * (v[6] - v[5])
+    f = np.array([[0, 1, 2], [0, 2, 3], [1, 3, 4], [5, 5, 6], [5, 6, 7], [2, 4, 6]])
+    meshes.append((v, f, None))
+    box = trimesh.creation.box(extents=(0.3, 0.3, 0.3))
+    meshes.append((box.vertices, box.faces, box.face_normals))  # the normals trimesh holds
+    got = vertex_normals(meshes)
+    assert len(got) == len(meshes)
+    for (v, f, fn), n in zip(meshes, got, strict=True):
+        np.testing.assert_allclose(n, _trimesh_normals(v, f, fn), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[-1], box.vertex_normals, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("shape", ["sphere", "box", "cylinder"])
+def test_shape_arrays_match_trimesh(shape):
+    from synth.scene import _shape_arrays, _shape_mesh, vertex_normals
+
+    for size in (0.01, 0.2, 0.3377, 1.0, 4.1, 10.0):
+        ref = _shape_mesh(shape, size)
+        v, f, fn = _shape_arrays(shape, size)
+        np.testing.assert_array_equal(f, ref.faces)
+        np.testing.assert_allclose(v, ref.vertices, rtol=1e-13, atol=0)
+        (n,) = vertex_normals([(v, f, fn)])
+        np.testing.assert_allclose(n, ref.vertex_normals, rtol=0, atol=1e-12)
+
+
+def test_compiled_normals_match_trimesh(sand_scene, flat_scene):
+    for scene in (sand_scene, flat_scene):
+        parts = [p for p in scene.parts if p.material not in ("ground", "sand", "floor")]
+        assert {"rock", "distractor", "target"} <= {p.material for p in parts}
+        for p in parts:
+            # a box's cross-product face normals differ from trimesh's stored ones by rounding
+            np.testing.assert_allclose(
+                p.normals, _trimesh_normals(p.vertices, p.faces), rtol=0, atol=1e-9
+            )
+
+
+def test_terrain_grid_reused_across_seeds():
+    from synth.scene import _grid_mesh
+
+    sand = load_scene("sand")
+    for seed in (0, 3):
+        c = compile_scene(sand, seed)
+        V, F = _grid_mesh(c.terrain)  # built from the heightfield alone
+        np.testing.assert_array_equal(c.parts[0].vertices, V)
+        np.testing.assert_array_equal(c.parts[0].faces, F)
+    assert not c.parts[0].faces.flags.writeable  # shared between variants: read-only
+
+
+def test_too_close_decides_as_norm_does():
+    from synth.scene import _too_close
+
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        p = rng.uniform(-10, 10, 2)
+        k = int(rng.integers(0, 6))
+        c = p + rng.uniform(-2, 2, (k, 2))
+        if k and rng.random() < 0.5:  # a centre at exactly the limit, as far as rounding says
+            c[0] = p + np.array([0.3, 0.4]) * rng.uniform(0.5, 2)
+            limit = float(np.linalg.norm(p - c[0]))
+        else:
+            limit = float(rng.uniform(0.1, 2))
+        want = any(np.linalg.norm(p - ci) < limit for ci in c)
+        assert _too_close(p, c.reshape(-1, 2), limit) == want
+        assert _too_close(p, c.reshape(-1, 2), np.nextafter(limit, 10)) == any(
+            np.linalg.norm(p - ci) < np.nextafter(limit, 10) for ci in c
+        )
