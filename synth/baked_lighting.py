@@ -102,14 +102,14 @@ def perpendicular_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class CasterShadows:
     """Sun shadows of caster meshes for one sun direction, prepared once.
 
-    Every ray runs parallel to the sun, so each caster's triangles are projected onto the
+    Every ray runs parallel to the sun, so the casters' triangles are projected onto the
     plane perpendicular to it (2-D edges and determinants kept) and a point is tested by
-    2-D barycentrics, after a bounding-sphere cull (each caster's points found by bisection
-    along u among all the points, sorted once). Within a caster only the (point, triangle)
-    pairs whose point lies in the triangle's 2-D bounding box (padded by BOX_PAD_M, so
-    rounding cannot drop a pair the barycentrics would accept) are tested: the points
-    sorted along u, each triangle's u range found by bisection, then v checked. The result
-    is that of testing every pair, in 6-14x less time on the dataset's scenes (measured).
+    2-D barycentrics, after a bounding-sphere cull. Only the (point, triangle) pairs whose
+    point lies in the triangle's 2-D bounding box (padded by BOX_PAD_M, so rounding cannot
+    drop a pair the barycentrics would accept) are tested. All casters go at once: the
+    points are sorted along u once; each caster's points within its radius along u come
+    from bisection, then the distance test; each triangle's points from bisection on
+    (caster, rank along u) among those, then v. The result is that of testing every pair.
     """
 
     #: padding (m) of the triangles' 2-D bounding boxes (float64 rounding is ~1e-14 m)
@@ -124,16 +124,22 @@ class CasterShadows:
         self.centres2 = np.array([c.centre_world @ basis for c in casters]).reshape(n, 2)
         self.centres_t = np.array([c.centre_world @ self.s for c in casters])
         self.radii = np.array([c.radius_m for c in casters])
-        self._tris = []
-        for c in casters:
-            T = c.triangles_world
-            A2 = T @ basis  # Mx3x2
-            e1, e2 = A2[:, 1] - A2[:, 0], A2[:, 2] - A2[:, 0]
-            det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-            ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
-            lo = A2[ok].min(axis=1) - self.BOX_PAD_M  # M x 2
-            hi = A2[ok].max(axis=1) + self.BOX_PAD_M
-            self._tris.append((A2[ok, 0], e1[ok], e2[ok], det[ok], (T @ self.s)[ok], lo, hi))
+        tris = [c.triangles_world.reshape(-1, 3) for c in casters]
+        T = np.concatenate(tris) if tris else np.zeros((0, 3))  # 3M x 3
+        owner = np.repeat(np.arange(n), [len(c.triangles_world) for c in casters])
+        A2 = (T @ basis).reshape(-1, 3, 2)  # M x 3 corners x 2
+        e1, e2 = A2[:, 1] - A2[:, 0], A2[:, 2] - A2[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
+        #: per kept triangle: its caster, first corner (2-D), edges, determinant, corners'
+        #: distances along the sun, and padded 2-D bounding box
+        self._owner = owner[ok]
+        self._A0, self._e1, self._e2, self._det = A2[ok, 0], e1[ok], e2[ok], det[ok]
+        self._At = (T @ self.s).reshape(-1, 3)[ok]
+        A2 = A2[ok]
+        self._lo = np.minimum(np.minimum(A2[:, 0], A2[:, 1]), A2[:, 2]) - self.BOX_PAD_M  # M x 2
+        self._hi = np.maximum(np.maximum(A2[:, 0], A2[:, 1]), A2[:, 2]) + self.BOX_PAD_M
+        self._has = np.bincount(self._owner, minlength=n) > 0  # casters with a triangle
 
     def visible(self, points_world: np.ndarray) -> np.ndarray:
         """N bools: True where no caster triangle lies between the point and the sun."""
@@ -141,48 +147,62 @@ class CasterShadows:
         P2 = np.stack([p @ self.u, p @ self.v], axis=1)
         Pt = p @ self.s
         visible = np.ones(len(p), bool)
-        if not len(self._tris):
+        if not self._has.any() or not len(p):
             return visible
-        # the bounding-sphere cull: per caster only the points within its radius along u
-        # (sorted once, bisection; padded so that rounding drops none), then the distance
+        # the points sorted along u once; rank[i] is point i's place in that order
         order = np.argsort(P2[:, 0], kind="stable")
         us = P2[order, 0]
+        rank = np.empty(len(p), np.int64)
+        rank[order] = np.arange(len(p))
+        # the bounding-sphere cull, every caster at once: the points within its radius
+        # along u (bisection, padded so that rounding drops none), then the distance
         pad = self.BOX_PAD_M
         first = np.searchsorted(us, self.centres2[:, 0] - self.radii - pad, side="left")
         last = np.searchsorted(us, self.centres2[:, 0] + self.radii + pad, side="right")
-        for ci in range(len(self._tris)):
-            if first[ci] == last[ci] or self._tris[ci][3].size == 0:
-                continue
-            idx = np.sort(order[first[ci] : last[ci]])
-            d2 = ((P2[idx] - self.centres2[ci]) ** 2).sum(axis=1)
-            r = self.radii[ci]
-            near = (d2 <= r**2) & (Pt[idx] < self.centres_t[ci] + r) & visible[idx]
-            cand = idx[near]
-            if cand.size == 0:
-                continue
-            visible[self._hidden(ci, cand, P2, Pt)] = False
+        count = np.where(self._has, last - first, 0)
+        ci, pos = _ranges(first, count)  # (caster, place along u), by caster then u
+        pt = order[pos]
+        d2 = ((P2[pt] - self.centres2[ci]) ** 2).sum(axis=1)
+        r = self.radii[ci]
+        near = (d2 <= r**2) & (Pt[pt] < self.centres_t[ci] + r)
+        ci, pt = ci[near], pt[near]
+        if not pt.size:
+            return visible
+        # each triangle's candidates: those of its caster whose u lies in its box's u range,
+        # found by bisection on the key (caster, rank along u), which increases along them
+        stride = len(p) + 1
+        key = ci * stride + rank[pt]
+        base = self._owner * stride
+        lo_rank = np.searchsorted(us, self._lo[:, 0], side="left")  # first u >= lo
+        hi_rank = np.searchsorted(us, self._hi[:, 0], side="right")  # first u > hi
+        tfirst = np.searchsorted(key, base + lo_rank, side="left")
+        tcount = np.searchsorted(key, base + hi_rank, side="left") - tfirst
+        visible[self._hidden(tfirst, tcount, pt, P2, Pt)] = False
         return visible
 
-    def _hidden(self, ci: int, cand: np.ndarray, P2: np.ndarray, Pt: np.ndarray) -> np.ndarray:
-        """The points of `cand` (indices) that a triangle of caster `ci` hides."""
-        A0, e1, e2, det, At, lo, hi = self._tris[ci]
-        order = cand[np.argsort(P2[cand, 0], kind="stable")]
-        us = P2[order, 0]
-        first = np.searchsorted(us, lo[:, 0], side="left")
-        count = np.searchsorted(us, hi[:, 0], side="right") - first
+    def _hidden(self, tfirst, tcount, cand, P2, Pt) -> np.ndarray:
+        """The points that a triangle hides: triangle m's candidates are
+        cand[tfirst[m] : tfirst[m] + tcount[m]]."""
+        A0, e1, e2, det, At, lo, hi = (
+            self._A0,
+            self._e1,
+            self._e2,
+            self._det,
+            self._At,
+            self._lo,
+            self._hi,
+        )
         hidden = []
         # triangles in chunks of at most chunk_elems candidate pairs
-        ends = np.cumsum(count)
+        ends = np.cumsum(tcount)
         m0 = 0
-        while m0 < len(count):
-            base = ends[m0 - 1] if m0 else 0
-            m1 = max(m0 + 1, int(np.searchsorted(ends, base + self.chunk_elems, side="right")))
-            c = count[m0:m1]
-            total = int(c.sum())
-            if total:
-                tri = np.repeat(np.arange(m0, m1), c)
-                start = np.repeat(first[m0:m1] - (np.cumsum(c) - c), c)
-                pt = order[start + np.arange(total)]
+        while m0 < len(tcount):
+            start = ends[m0 - 1] if m0 else 0
+            m1 = max(m0 + 1, int(np.searchsorted(ends, start + self.chunk_elems, side="right")))
+            tri, at = _ranges(tfirst[m0:m1], tcount[m0:m1])
+            if tri.size:
+                tri += m0
+                pt = cand[at]
                 v = P2[pt, 1]
                 keep = (v >= lo[tri, 1]) & (v <= hi[tri, 1])
                 tri, pt = tri[keep], pt[keep]
@@ -196,6 +216,15 @@ class CasterShadows:
                 hidden.append(pt[inside & (t_hit > Pt[pt] + MESH_EPS_M)])
             m0 = m1
         return np.concatenate(hidden) if hidden else np.zeros(0, np.intp)
+
+
+def _ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The concatenated integer ranges first[k] .. first[k] + count[k] - 1: (k of each
+    element, the element)."""
+    total = int(count.sum())
+    k = np.repeat(np.arange(len(count)), count)
+    start = np.repeat(first - (np.cumsum(count) - count), count)
+    return k, start + np.arange(total)
 
 
 def mesh_sun_visibility(
@@ -230,19 +259,30 @@ def sun_visibility(
     return SunOcclusion(sun_dir, hf, casters).visible(points_world)
 
 
+def sun_cosine(normals_world: np.ndarray, sun: Sun) -> np.ndarray:
+    """N cosines of the sun's incidence, clipped at 0 (facing away): `lambert_radiance`'s
+    own, so where this is 0 a vertex's visibility of the sun changes nothing."""
+    n = np.asarray(normals_world, float)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return np.clip(n @ unit_sun(sun), 0.0, None)
+
+
 def lambert_radiance(
     albedo: np.ndarray,
     normals_world: np.ndarray,
     sun: Sun,
     sky: Sky,
     sun_fraction: np.ndarray | float = 1.0,
+    sun_cos: np.ndarray | None = None,
 ) -> np.ndarray:
     """Nx3 linear radiance of Lambertian vertices under sun and uniform sky.
 
     `sun_fraction` (N or scalar, in [0, 1]) scales the direct term: 0 in full shadow.
+    `sun_cos`: `sun_cosine(normals_world, sun)` where the caller has it already.
     """
     n = np.asarray(normals_world, float)
-    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    cos = np.clip(n @ unit_sun(sun), 0.0, None) * np.broadcast_to(sun_fraction, len(n))
+    if sun_cos is None:
+        sun_cos = sun_cosine(n, sun)
+    cos = sun_cos * np.broadcast_to(sun_fraction, len(n))
     direct = sun.irradiance * cos[:, None] * np.asarray(sun.color, float)[None, :]
     return np.asarray(albedo, float) * (np.asarray(sky.ambient, float)[None, :] + direct)

@@ -58,6 +58,7 @@ from synth.baked_lighting import (  # noqa: E402
     SunOcclusion,
     lambert_radiance,
     perpendicular_basis,
+    sun_cosine,
     unit_sun,
 )
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart  # noqa: E402
@@ -255,7 +256,10 @@ def _keep_egl_display(platform) -> None:
 
 
 def _world_geometry(part: MeshPart) -> tuple[np.ndarray, np.ndarray]:
+    """The part's vertices (m) and normals in the world frame."""
     R, t = part.T_world_part[:3, :3], part.T_world_part[:3, 3]
+    if np.array_equal(R, np.eye(3)):  # placed by a translation (every compiled part)
+        return part.vertices + t, part.normals
     return part.vertices @ R.T + t, part.normals @ R.T
 
 
@@ -344,29 +348,31 @@ class PyrenderBackend(Backend):
         self._sun_dir = unit_sun(scene.sun)
         target = scene.target_part
         static = [p for p in scene.parts if p.static and p is not target]
+        world = [_world_geometry(p) for p in static]  # (vertices, normals) of each, world
         casters = [
-            Caster.from_mesh(_world_geometry(p)[0], p.faces)
-            for p in static
+            Caster.from_mesh(vn[0], p.faces)
+            for p, vn in zip(static, world, strict=True)
             if p.material not in GROUND_MATERIALS
         ]
         self._occlusion = SunOcclusion(self._sun_dir, scene.terrain, casters)
 
         # static parts: one merged mesh, world-frame vertices
-        V, N, A, F, IDS, off = [], [], [], [], [], 0
-        for p in static:
-            v, n = _world_geometry(p)
-            V.append(v)
-            N.append(n)
-            A.append(p.albedo)
-            F.append(p.faces + off)
-            IDS.append(np.full(len(v), p.object_index / _MAX_ID if self._ids else 1.0))
-            off += len(v)
-        V, N, A, F, IDS = (np.concatenate(x) for x in (V, N, A, F, IDS))
+        V, N = (np.concatenate(x) for x in zip(*world, strict=True))
+        A = np.concatenate([p.albedo for p in static])
+        sizes = np.array([len(p.vertices) for p in static])
+        offsets = np.cumsum(sizes) - sizes
+        F = np.concatenate([p.faces + o for p, o in zip(static, offsets, strict=True)])
+        ids = [p.object_index / _MAX_ID if self._ids else 1.0 for p in static]
+        IDS = np.repeat(np.array(ids, float), sizes)
         if self.lit:
             static_colors = A  # the lights carry the radiance scale
         else:
-            vis = self._occlusion.visible(V)
-            static_colors = lambert_radiance(A, N, scene.sun, scene.sky, vis.astype(float))
+            # only vertices facing the sun can be shaded: elsewhere the sun adds nothing
+            cos = sun_cosine(N, scene.sun)
+            facing = np.flatnonzero(cos > 0)
+            vis = np.zeros(len(V))
+            vis[facing] = self._occlusion.visible(V[facing])
+            static_colors = lambert_radiance(A, N, scene.sun, scene.sky, vis, cos)
         # radiance scale: colours are stored divided by it so nothing clips at 1
         sky_bg = np.asarray(scene.sky.background, float)
         peak = np.asarray(scene.sky.ambient, float) + scene.sun.irradiance * np.asarray(
@@ -417,19 +423,21 @@ class PyrenderBackend(Backend):
         p = self._target
         n_world = p.normals @ R_world_target.T
         levels = [1.0] if self.lit else np.linspace(0.0, 1.0, TARGET_SHADOW_LEVELS)
+        sun, sky = self.scene.sun, self.scene.sky
+        cos = None if self.lit else sun_cosine(n_world, sun)
         self._target_nodes = []
         for f in levels:
             if self.lit:
                 colors = p.albedo  # the lights carry the radiance scale
             else:
-                sun, sky = self.scene.sun, self.scene.sky
-                colors = lambert_radiance(p.albedo, n_world, sun, sky, f) / self._scale
+                colors = lambert_radiance(p.albedo, n_world, sun, sky, f, cos) / self._scale
             normals = p.normals if self.lit else None
             alpha = INDEX_TARGET / _MAX_ID if self._ids else 0.0
             prim = _primitive(p.vertices, p.faces, colors, alpha, normals, self.lit)
             mesh = pyrender.Mesh([prim])
             mesh.is_visible = False
-            self._target_nodes.append(self._pscene.add(mesh, pose=p.T_world_part))
+            # placed when first shown (_place_target poses the copy it shows, every frame)
+            self._target_nodes.append(self._pscene.add(mesh))
         self._target_R = np.array(R_world_target, float)
         self._target_pos = None
         self._target_level = -1

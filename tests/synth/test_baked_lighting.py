@@ -114,3 +114,21 @@ def test_caster_shadows_match_every_ray_against_every_triangle():
     assert not (inside & (np.abs(t - MESH_EPS_M) < 1e-6)).any()
     assert 300 < hidden.sum() < len(p) - 300  # both kinds well represented
     np.testing.assert_array_equal(~vis, hidden)
+
+
+def test_caster_shadows_edge_cases():
+    # no points; no casters; a caster seen edge-on along the sun (casts nothing) beside
+    # one that shades; points in no caster's reach
+    s = _sun(0.0, 90.0)  # straight down: the vertical fin is edge-on
+    fin = Caster.from_mesh(
+        np.array([[0.0, -1, 0.5], [0.0, 1, 0.5], [0.0, 0, 1.5]]), np.array([[0, 1, 2]])
+    )
+    roof = Caster.from_mesh(
+        np.array([[2.0, -1, 1], [4.0, -1, 1], [3.0, 1, 1]]), np.array([[0, 1, 2]])
+    )
+    shadows = CasterShadows(s, [fin, roof])
+    assert shadows.visible(np.zeros((0, 3))).shape == (0,)
+    p = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [3.0, 0.0, 2.0], [30.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(shadows.visible(p), [True, False, True, True])
+    assert CasterShadows(s, []).visible(p).all()
+    assert CasterShadows(s, [fin]).visible(p).all()

@@ -311,3 +311,28 @@ def test_rotated_target_is_rebaked(backend):
     # and the unrotated pose again
     again = backend.render(RenderView(T_wc, K, make_T(t=c)))
     np.testing.assert_allclose(again.radiance, plain.radiance, atol=1e-6)
+
+
+def test_bake_of_a_compiled_scene_matches_every_vertex_tested(sand_scene):
+    # the backend tests the sun's visibility only where a vertex faces the sun: the stored
+    # colours must equal the Lambert bake with every vertex tested
+    from synth.baked_lighting import Caster, SunOcclusion, lambert_radiance, unit_sun
+
+    b = PyrenderBackend(sand_scene)
+    static = [p for p in sand_scene.parts if p.static and p.object_index != INDEX_TARGET]
+    V = np.concatenate([p.vertices + p.T_world_part[:3, 3] for p in static])
+    N = np.concatenate([p.normals for p in static])
+    A = np.concatenate([p.albedo for p in static])
+    casters = [
+        Caster.from_mesh(p.vertices + p.T_world_part[:3, 3], p.faces)
+        for p in static
+        if p.material in ("rock", "distractor")
+    ]
+    occ = SunOcclusion(unit_sun(sand_scene.sun), sand_scene.terrain, casters)
+    vis = occ.visible(V)
+    assert 100 < (~vis).sum() < len(V) - 100  # shadows on both terrain and casters
+    want = lambert_radiance(A, N, sand_scene.sun, sand_scene.sky, vis.astype(float)) / b._scale
+    (static_node,) = [n for n in b._pscene.mesh_nodes if n.mesh.is_visible]
+    (prim,) = static_node.mesh.primitives
+    np.testing.assert_array_equal(prim.color_0[:, :3], want.astype(np.float32))
+    np.testing.assert_array_equal(prim.positions, V.astype(np.float32))
