@@ -107,39 +107,111 @@ class CasterShadows:
     2-D barycentrics, after a bounding-sphere cull. Only the (point, triangle) pairs whose
     point lies in the triangle's 2-D bounding box (padded by BOX_PAD_M, so rounding cannot
     drop a pair the barycentrics would accept) are tested. All casters go at once: the
-    points are sorted along u once; each caster's points within its radius along u come
-    from bisection, then the distance test; each triangle's points from bisection on
-    (caster, rank along u) among those, then v. The result is that of testing every pair.
+    points are bucketed along u (fine buckets, a radix sort); each caster's points within
+    its radius along u come from bisection on the buckets, then the exact range and the
+    distance test; those are sorted by (caster, u), and each triangle's points within its
+    box's u range come from bisection among them, then v is tested. The result is that of
+    testing every pair.
     """
 
     #: padding (m) of the triangles' 2-D bounding boxes (float64 rounding is ~1e-14 m)
     BOX_PAD_M = 1e-9
+    #: buckets along u over the casters' reach (int16 keys: numpy sorts them by radix)
+    BUCKETS = 30_000
 
     def __init__(self, sun_dir: np.ndarray, casters: list[Caster], chunk_elems: int = 2_000_000):
+        n = len(casters)
+        tris = [np.asarray(c.triangles_world, float).reshape(-1, 3) for c in casters]
+        self._setup(
+            sun_dir,
+            np.array([c.centre_world for c in casters], float).reshape(n, 3),
+            np.array([c.radius_m for c in casters], float),
+            np.concatenate(tris) if tris else np.zeros((0, 3)),
+            np.repeat(np.arange(n), [len(c.triangles_world) for c in casters]),
+            chunk_elems,
+        )
+
+    @classmethod
+    def from_meshes(
+        cls,
+        sun_dir: np.ndarray,
+        meshes: list[tuple[np.ndarray, np.ndarray]],
+        chunk_elems: int = 2_000_000,
+    ) -> CasterShadows:
+        """The shadows of (vertices (world, m), faces) meshes, each a `Caster.from_mesh`
+        (the same bounding spheres), prepared in one pass over all of them."""
+        self = cls.__new__(cls)
+        n = len(meshes)
+        sizes = np.array([len(v) for v, _ in meshes], np.int64)
+        V = np.concatenate([np.asarray(v, float) for v, _ in meshes]) if n else np.zeros((0, 3))
+        starts = np.cumsum(sizes) - sizes
+        nonempty = sizes > 0
+        centres = np.zeros((n, 3))
+        radii = np.zeros(n)
+        if nonempty.any():
+            at = starts[nonempty]
+            lo = np.minimum.reduceat(V, at, axis=0)
+            hi = np.maximum.reduceat(V, at, axis=0)
+            centres[nonempty] = 0.5 * (lo + hi)
+            d = np.linalg.norm(V - np.repeat(centres, sizes, axis=0), axis=1)
+            radii[nonempty] = np.maximum.reduceat(d, at)
+        faces = [np.asarray(f, np.int64).reshape(-1, 3) for _, f in meshes]
+        F = np.concatenate([f + o for f, o in zip(faces, starts, strict=True)]) if n else None
+        T = V[F].reshape(-1, 3) if n else np.zeros((0, 3))
+        owner = np.repeat(np.arange(n), [len(f) for f in faces])
+        self._setup(sun_dir, centres, radii, T, owner, chunk_elems)
+        return self
+
+    def _setup(self, sun_dir, centres, radii, T, owner, chunk_elems) -> None:
+        """`centres` (n x 3, m) and `radii` (n, m) of the casters' bounding spheres, `T`
+        the corners of all their triangles (3M x 3, world), `owner` (M,) their casters."""
         self.s = np.asarray(sun_dir, float)
         self.u, self.v = perpendicular_basis(self.s)
         self.chunk_elems = chunk_elems
         basis = np.stack([self.u, self.v], axis=1)  # 3x2
-        n = len(casters)
-        self.centres2 = np.array([c.centre_world @ basis for c in casters]).reshape(n, 2)
-        self.centres_t = np.array([c.centre_world @ self.s for c in casters])
-        self.radii = np.array([c.radius_m for c in casters])
-        tris = [c.triangles_world.reshape(-1, 3) for c in casters]
-        T = np.concatenate(tris) if tris else np.zeros((0, 3))  # 3M x 3
-        owner = np.repeat(np.arange(n), [len(c.triangles_world) for c in casters])
+        n = len(radii)
+        self.centres2 = np.array([c @ basis for c in centres]).reshape(n, 2)
+        self.centres_t = np.array([c @ self.s for c in centres])
+        self.radii = radii
         A2 = (T @ basis).reshape(-1, 3, 2)  # M x 3 corners x 2
+        At = (T @ self.s).reshape(-1, 3)
         e1, e2 = A2[:, 1] - A2[:, 0], A2[:, 2] - A2[:, 0]
         det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
         ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
-        #: per kept triangle: its caster, first corner (2-D), edges, determinant, corners'
-        #: distances along the sun, and padded 2-D bounding box
-        self._owner = owner[ok]
-        self._A0, self._e1, self._e2, self._det = A2[ok, 0], e1[ok], e2[ok], det[ok]
-        self._At = (T @ self.s).reshape(-1, 3)[ok]
-        A2 = A2[ok]
-        self._lo = np.minimum(np.minimum(A2[:, 0], A2[:, 1]), A2[:, 2]) - self.BOX_PAD_M  # M x 2
-        self._hi = np.maximum(np.maximum(A2[:, 0], A2[:, 1]), A2[:, 2]) + self.BOX_PAD_M
+        if not ok.all():
+            owner, A2, At, e1, e2, det = owner[ok], A2[ok], At[ok], e1[ok], e2[ok], det[ok]
+        lo = np.minimum(np.minimum(A2[:, 0], A2[:, 1]), A2[:, 2]) - self.BOX_PAD_M  # M x 2
+        hi = np.maximum(np.maximum(A2[:, 0], A2[:, 1]), A2[:, 2]) + self.BOX_PAD_M
+        # the triangles by caster, then by the low end of their boxes along u: the order in
+        # which `visible` looks them up (bisection is fastest on sorted keys)
+        by_u = np.argsort(lo[:, 0])
+        order = by_u[np.argsort(owner[by_u].astype(np.int32), kind="stable")]
+        #: per kept triangle, in that order: its caster, its box, and a table of what the
+        #: pair test reads (one row gather per pair): first corner (2-D), edges,
+        #: determinant, the corners' distances along the sun
+        self._owner = owner[order]
+        self._lo_u, self._hi_u = lo[order, 0], hi[order, 0]
+        self._lo_v, self._hi_v = lo[order, 1], hi[order, 1]
+        self._table = np.column_stack([A2[:, 0], e1, e2, det, At])[order]  # M x 10
         self._has = np.bincount(self._owner, minlength=n) > 0  # casters with a triangle
+        # the casters' reach along u (padded), which the buckets divide
+        pad = self.BOX_PAD_M
+        self._u_lo = self.centres2[:, 0] - self.radii - pad
+        self._u_hi = self.centres2[:, 0] + self.radii + pad
+        if self._has.any():
+            self._reach = (float(self._u_lo[self._has].min()), float(self._u_hi[self._has].max()))
+            span = self._reach[1] - self._reach[0]
+            self._per_m = self.BUCKETS / span if span > 0 else 1.0
+
+    def _bucket(self, u: np.ndarray) -> np.ndarray:
+        """Bucket of each u (m): 1..BUCKETS across the casters' reach, 0 before it and
+        BUCKETS + 1 beyond; never decreasing in u, so a u range's points lie in its ends'
+        buckets and those between."""
+        lo, hi = self._reach
+        k = np.clip(np.floor((u - lo) * self._per_m), 0, self.BUCKETS - 1) + 1
+        k[u < lo] = 0
+        k[u > hi] = self.BUCKETS + 1
+        return k.astype(np.int16)
 
     def visible(self, points_world: np.ndarray) -> np.ndarray:
         """N bools: True where no caster triangle lies between the point and the sun."""
@@ -149,32 +221,38 @@ class CasterShadows:
         visible = np.ones(len(p), bool)
         if not self._has.any() or not len(p):
             return visible
-        # the points sorted along u once; rank[i] is point i's place in that order
-        order = np.argsort(P2[:, 0], kind="stable")
-        us = P2[order, 0]
-        rank = np.empty(len(p), np.int64)
-        rank[order] = np.arange(len(p))
-        # the bounding-sphere cull, every caster at once: the points within its radius
-        # along u (bisection, padded so that rounding drops none), then the distance
-        pad = self.BOX_PAD_M
-        first = np.searchsorted(us, self.centres2[:, 0] - self.radii - pad, side="left")
-        last = np.searchsorted(us, self.centres2[:, 0] + self.radii + pad, side="right")
+        # the points by bucket along u (stable radix sort of int16 keys)
+        bucket = self._bucket(P2[:, 0])
+        order = np.argsort(bucket, kind="stable")
+        sorted_buckets = bucket[order]
+        # the bounding-sphere cull, every caster at once: the points of the buckets its
+        # radius spans along u, then the exact range (padded so that rounding drops none)
+        # and the distance
+        first = np.searchsorted(sorted_buckets, self._bucket(self._u_lo), side="left")
+        last = np.searchsorted(sorted_buckets, self._bucket(self._u_hi), side="right")
         count = np.where(self._has, last - first, 0)
-        ci, pos = _ranges(first, count)  # (caster, place along u), by caster then u
+        ci, pos = _ranges(first, count)  # (caster, place), by caster then bucket
         pt = order[pos]
+        u = P2[pt, 0]
         d2 = ((P2[pt] - self.centres2[ci]) ** 2).sum(axis=1)
         r = self.radii[ci]
-        near = (d2 <= r**2) & (Pt[pt] < self.centres_t[ci] + r)
+        near = (u >= self._u_lo[ci]) & (u <= self._u_hi[ci])
+        near &= (d2 <= r**2) & (Pt[pt] < self.centres_t[ci] + r)
         ci, pt = ci[near], pt[near]
         if not pt.size:
             return visible
-        # each triangle's candidates: those of its caster whose u lies in its box's u range,
-        # found by bisection on the key (caster, rank along u), which increases along them
-        stride = len(p) + 1
-        key = ci * stride + rank[pt]
+        # each triangle's candidates: those of its caster whose u lies in its box's u
+        # range, found by bisection on the key (caster, rank of u among the candidates'),
+        # in whose order they are put (rank: how many candidates' u are smaller)
+        u = u[near]
+        us = np.sort(u)
+        stride = len(us) + 1
+        key = ci * stride + np.searchsorted(us, u, side="left")
+        by_key = np.argsort(key, kind="stable")
+        key, pt = key[by_key], pt[by_key]
         base = self._owner * stride
-        lo_rank = np.searchsorted(us, self._lo[:, 0], side="left")  # first u >= lo
-        hi_rank = np.searchsorted(us, self._hi[:, 0], side="right")  # first u > hi
+        lo_rank = np.searchsorted(us, self._lo_u, side="left")  # how many u < lo
+        hi_rank = np.searchsorted(us, self._hi_u, side="right")  # how many u <= hi
         tfirst = np.searchsorted(key, base + lo_rank, side="left")
         tcount = np.searchsorted(key, base + hi_rank, side="left") - tfirst
         visible[self._hidden(tfirst, tcount, pt, P2, Pt)] = False
@@ -183,15 +261,6 @@ class CasterShadows:
     def _hidden(self, tfirst, tcount, cand, P2, Pt) -> np.ndarray:
         """The points that a triangle hides: triangle m's candidates are
         cand[tfirst[m] : tfirst[m] + tcount[m]]."""
-        A0, e1, e2, det, At, lo, hi = (
-            self._A0,
-            self._e1,
-            self._e2,
-            self._det,
-            self._At,
-            self._lo,
-            self._hi,
-        )
         hidden = []
         # triangles in chunks of at most chunk_elems candidate pairs
         ends = np.cumsum(tcount)
@@ -204,15 +273,15 @@ class CasterShadows:
                 tri += m0
                 pt = cand[at]
                 v = P2[pt, 1]
-                keep = (v >= lo[tri, 1]) & (v <= hi[tri, 1])
-                tri, pt = tri[keep], pt[keep]
+                keep = (v >= self._lo_v[tri]) & (v <= self._hi_v[tri])
+                row, pt = self._table[tri[keep]], pt[keep]
                 # the same arithmetic as a test of every pair
-                d = P2[pt] - A0[tri]
-                b1 = (d[:, 0] * e2[tri, 1] - d[:, 1] * e2[tri, 0]) / det[tri]
-                b2 = (e1[tri, 0] * d[:, 1] - e1[tri, 1] * d[:, 0]) / det[tri]
+                d = P2[pt] - row[:, 0:2]
+                det = row[:, 6]
+                b1 = (d[:, 0] * row[:, 5] - d[:, 1] * row[:, 4]) / det
+                b2 = (row[:, 2] * d[:, 1] - row[:, 3] * d[:, 0]) / det
                 inside = (b1 >= 0) & (b2 >= 0) & (b1 + b2 <= 1)
-                a = At[tri]
-                t_hit = (1 - b1 - b2) * a[:, 0] + b1 * a[:, 1] + b2 * a[:, 2]
+                t_hit = (1 - b1 - b2) * row[:, 7] + b1 * row[:, 8] + b2 * row[:, 9]
                 hidden.append(pt[inside & (t_hit > Pt[pt] + MESH_EPS_M)])
             m0 = m1
         return np.concatenate(hidden) if hidden else np.zeros(0, np.intp)
@@ -238,10 +307,14 @@ class SunOcclusion:
     """Whether points see the sun past the terrain and the casters, for one sun, prepared
     once (the fast backend asks again whenever the target moves)."""
 
-    def __init__(self, sun_dir: np.ndarray, hf: Heightfield, casters: list[Caster]):
+    def __init__(self, sun_dir: np.ndarray, hf: Heightfield, casters: list[Caster] | CasterShadows):
+        """`casters`: the meshes, or their shadows prepared for this sun already."""
         self.sun_dir = np.asarray(sun_dir, float)
         self.hf = hf
-        self.casters = CasterShadows(self.sun_dir, casters)
+        if isinstance(casters, CasterShadows):
+            self.casters = casters
+        else:
+            self.casters = CasterShadows(self.sun_dir, casters)
 
     def visible(self, points_world: np.ndarray) -> np.ndarray:
         p = np.asarray(points_world, float).reshape(-1, 3)

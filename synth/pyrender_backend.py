@@ -10,8 +10,9 @@ only when the image size changes).
 The target only translates, so its Lambert term is baked in its own frame too. Shadows on
 it are approximated: per frame (when it moves) a few points on its sun-facing side are
 tested against the terrain and the static casters, and the target is drawn from one of
-``TARGET_SHADOW_LEVELS`` pre-baked copies whose sun term is scaled by the fraction of
-those points that see the sun. The moving target casts no shadow on the static parts.
+``TARGET_SHADOW_LEVELS`` baked copies whose sun term is scaled by the fraction of those
+points that see the sun (each copy made and uploaded when first shown). The moving target
+casts no shadow on the static parts.
 
 Outputs (see synth.backend.RenderOutput):
 - radiance: the colour buffer is floating point (not pyrender's 8-bit one), so the linear
@@ -54,7 +55,7 @@ from OpenGL import GL  # noqa: E402
 from hw.transforms import frame_with_z, make_T  # noqa: E402
 from synth.backend import Backend, RenderOutput, RenderView  # noqa: E402
 from synth.baked_lighting import (  # noqa: E402
-    Caster,
+    CasterShadows,
     SunOcclusion,
     lambert_radiance,
     perpendicular_basis,
@@ -349,11 +350,14 @@ class PyrenderBackend(Backend):
         target = scene.target_part
         static = [p for p in scene.parts if p.static and p is not target]
         world = [_world_geometry(p) for p in static]  # (vertices, normals) of each, world
-        casters = [
-            Caster.from_mesh(vn[0], p.faces)
-            for p, vn in zip(static, world, strict=True)
-            if p.material not in GROUND_MATERIALS
-        ]
+        casters = CasterShadows.from_meshes(
+            self._sun_dir,
+            [
+                (vn[0], p.faces)
+                for p, vn in zip(static, world, strict=True)
+                if p.material not in GROUND_MATERIALS
+            ],
+        )
         self._occlusion = SunOcclusion(self._sun_dir, scene.terrain, casters)
 
         # static parts: one merged mesh, world-frame vertices
@@ -401,7 +405,7 @@ class PyrenderBackend(Backend):
             self._pscene.add(light, pose=_pose_looking_along(-self._sun_dir))
 
         self._target = target
-        self._target_nodes: list[pyrender.Node] = []
+        self._target_nodes: list[pyrender.Node | None] = []
         self._target_R: np.ndarray | None = None
         self._target_pos: np.ndarray | None = None
         self._target_level = -1
@@ -417,30 +421,39 @@ class PyrenderBackend(Backend):
     # -- target -----------------------------------------------------------------------
 
     def _build_target(self, R_world_target: np.ndarray) -> None:
-        """(Re)bake the target's copies for its orientation and add them to the scene."""
+        """(Re)bake the target for its orientation: its copies are made when first shown."""
         for node in self._target_nodes:
-            self._pscene.remove_node(node)
-        p = self._target
-        n_world = p.normals @ R_world_target.T
-        levels = [1.0] if self.lit else np.linspace(0.0, 1.0, TARGET_SHADOW_LEVELS)
-        sun, sky = self.scene.sun, self.scene.sky
-        cos = None if self.lit else sun_cosine(n_world, sun)
-        self._target_nodes = []
-        for f in levels:
+            if node is not None:
+                self._pscene.remove_node(node)
+        self._target_n_world = self._target.normals @ R_world_target.T
+        self._target_cos = None if self.lit else sun_cosine(self._target_n_world, self.scene.sun)
+        self._target_nodes = [None] * (1 if self.lit else TARGET_SHADOW_LEVELS)
+        self._target_R = np.array(R_world_target, float)
+        self._target_pos = None
+        self._target_level = -1
+
+    def _target_node(self, level: int) -> pyrender.Node:
+        """The copy of the target whose sun term is scaled by level / (levels - 1), added
+        to the scene (hidden) when first asked for: most variants show one or two of the
+        copies, and each costs an upload to OpenGL."""
+        node = self._target_nodes[level]
+        if node is None:
+            p = self._target
             if self.lit:
                 colors = p.albedo  # the lights carry the radiance scale
             else:
-                colors = lambert_radiance(p.albedo, n_world, sun, sky, f, cos) / self._scale
+                f = np.linspace(0.0, 1.0, TARGET_SHADOW_LEVELS)[level]
+                sun, sky = self.scene.sun, self.scene.sky
+                n, cos = self._target_n_world, self._target_cos
+                colors = lambert_radiance(p.albedo, n, sun, sky, f, cos) / self._scale
             normals = p.normals if self.lit else None
             alpha = INDEX_TARGET / _MAX_ID if self._ids else 0.0
             prim = _primitive(p.vertices, p.faces, colors, alpha, normals, self.lit)
             mesh = pyrender.Mesh([prim])
             mesh.is_visible = False
-            # placed when first shown (_place_target poses the copy it shows, every frame)
-            self._target_nodes.append(self._pscene.add(mesh))
-        self._target_R = np.array(R_world_target, float)
-        self._target_pos = None
-        self._target_level = -1
+            # placed when shown (_place_target poses the copy it shows, every frame)
+            node = self._target_nodes[level] = self._pscene.add(mesh)
+        return node
 
     def _target_sun_level(self, T_world_target: np.ndarray) -> int:
         """Index of the pre-baked copy: the fraction of sample points on the target's
@@ -464,8 +477,10 @@ class PyrenderBackend(Backend):
         if self._target_pos is None or not np.array_equal(T[:3, 3], self._target_pos):
             level = self._target_sun_level(T)
             if level != self._target_level:
+                self._target_node(level)
                 for i, node in enumerate(self._target_nodes):
-                    node.mesh.is_visible = i == level
+                    if node is not None:
+                        node.mesh.is_visible = i == level
                 self._target_level = level
             self._target_pos = T[:3, 3].copy()
         self._pscene.set_pose(self._target_nodes[self._target_level], T)
