@@ -132,3 +132,22 @@ def test_caster_shadows_edge_cases():
     np.testing.assert_array_equal(shadows.visible(p), [True, False, True, True])
     assert CasterShadows(s, []).visible(p).all()
     assert CasterShadows(s, [fin]).visible(p).all()
+
+
+def test_shadows_from_meshes_equal_those_of_casters():
+    rng = np.random.default_rng(8)
+    meshes = []
+    for _ in range(5):
+        m = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+        centre = rng.uniform([-3, -3, 0.8], [3, 3, 2])
+        meshes.append((m.vertices * rng.uniform(0.5, 1.5, 3) + centre, m.faces))
+    s = _sun(40.0, 60.0)
+    a = CasterShadows(s, [Caster.from_mesh(v, f) for v, f in meshes])
+    b = CasterShadows.from_meshes(s, meshes)
+    np.testing.assert_array_equal(a.radii, b.radii)
+    np.testing.assert_array_equal(a.centres2, b.centres2)
+    p = rng.uniform([-5, -5, -0.5], [5, 5, 0.3], (3000, 3))
+    vis = a.visible(p)
+    assert 100 < (~vis).sum() < len(p) - 100
+    np.testing.assert_array_equal(b.visible(p), vis)
+    assert CasterShadows.from_meshes(s, []).visible(p).all()
