@@ -173,15 +173,17 @@ class CasterShadows:
         self.centres2 = np.array([c @ basis for c in centres]).reshape(n, 2)
         self.centres_t = np.array([c @ self.s for c in centres])
         self.radii = radii
-        A2 = (T @ basis).reshape(-1, 3, 2)  # M x 3 corners x 2
+        # each corner's projection (2-D) and distance along the sun, corner by corner
+        a0, a1, a2 = (T @ basis).reshape(-1, 3, 2).transpose(1, 0, 2).copy()  # 3 x M x 2
         At = (T @ self.s).reshape(-1, 3)
-        e1, e2 = A2[:, 1] - A2[:, 0], A2[:, 2] - A2[:, 0]
+        e1, e2 = a1 - a0, a2 - a0
         det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
         ok = np.abs(det) > 1e-14  # triangles seen edge-on along the ray cast nothing
         if not ok.all():
-            owner, A2, At, e1, e2, det = owner[ok], A2[ok], At[ok], e1[ok], e2[ok], det[ok]
-        lo = np.minimum(np.minimum(A2[:, 0], A2[:, 1]), A2[:, 2]) - self.BOX_PAD_M  # M x 2
-        hi = np.maximum(np.maximum(A2[:, 0], A2[:, 1]), A2[:, 2]) + self.BOX_PAD_M
+            owner, a0, a1, a2 = owner[ok], a0[ok], a1[ok], a2[ok]
+            At, e1, e2, det = At[ok], e1[ok], e2[ok], det[ok]
+        lo = np.minimum(np.minimum(a0, a1), a2) - self.BOX_PAD_M  # M x 2
+        hi = np.maximum(np.maximum(a0, a1), a2) + self.BOX_PAD_M
         # the triangles by caster, then by the low end of their boxes along u: the order in
         # which `visible` looks them up (bisection is fastest on sorted keys)
         by_u = np.argsort(lo[:, 0])
@@ -192,7 +194,7 @@ class CasterShadows:
         self._owner = owner[order]
         self._lo_u, self._hi_u = lo[order, 0], hi[order, 0]
         self._lo_v, self._hi_v = lo[order, 1], hi[order, 1]
-        self._table = np.column_stack([A2[:, 0], e1, e2, det, At])[order]  # M x 10
+        self._table = np.concatenate([a0, e1, e2, det[:, None], At], axis=1)[order]  # M x 10
         self._has = np.bincount(self._owner, minlength=n) > 0  # casters with a triangle
         # the casters' reach along u (padded), which the buckets divide
         pad = self.BOX_PAD_M
