@@ -109,15 +109,18 @@ class CasterShadows:
     drop a pair the barycentrics would accept) are tested. All casters go at once: the
     points are bucketed along u (fine buckets, a radix sort); each caster's points within
     its radius along u come from bisection on the buckets, then the exact range and the
-    distance test; those are sorted by (caster, u), and each triangle's points within its
-    box's u range come from bisection among them, then v is tested. The result is that of
-    testing every pair.
+    distance test; each caster's disc is cut into bands along v as tall as its tallest
+    triangle box, the candidates are sorted by (band, u), and each triangle's points in
+    its box's u range come from bisection in each band its box spans, then v is tested.
+    The result is that of testing every pair.
     """
 
     #: padding (m) of the triangles' 2-D bounding boxes (float64 rounding is ~1e-14 m)
     BOX_PAD_M = 1e-9
     #: buckets along u over the casters' reach (int16 keys: numpy sorts them by radix)
     BUCKETS = 30_000
+    #: the most bands along v a caster's disc is cut into
+    MAX_BANDS = 4096
 
     def __init__(self, sun_dir: np.ndarray, casters: list[Caster], chunk_elems: int = 2_000_000):
         n = len(casters)
@@ -184,26 +187,48 @@ class CasterShadows:
             At, e1, e2, det = At[ok], e1[ok], e2[ok], det[ok]
         lo = np.minimum(np.minimum(a0, a1), a2) - self.BOX_PAD_M  # M x 2
         hi = np.maximum(np.maximum(a0, a1), a2) + self.BOX_PAD_M
-        # the triangles by caster, then by the low end of their boxes along u: the order in
+        # each caster's disc cut into bands along v as tall as its tallest triangle box, so
+        # that a triangle spans one or two bands (a few at most)
+        pad = self.BOX_PAD_M
+        tall = np.zeros(n)
+        if len(owner):  # owner never decreases: each caster's triangles are one run
+            runs = np.flatnonzero(np.diff(owner, prepend=-1))
+            tall[owner[runs]] = np.maximum.reduceat(hi[:, 1] - lo[:, 1], runs)
+        reach = 2 * (self.radii + pad)
+        tall = np.maximum(tall, reach / self.MAX_BANDS)
+        self._band_v0 = self.centres2[:, 1] - self.radii - pad
+        self._band_per_m = 1.0 / tall
+        self._bands = np.floor(reach * self._band_per_m).astype(np.int64) + 2
+        self._band0 = np.cumsum(self._bands) - self._bands  # the casters' first band ids
+        band_lo = self._band(lo[:, 1], owner)
+        self._band_count = self._band(hi[:, 1], owner) - band_lo + 1
+        # the triangles by band, then by the low end of their boxes along u: the order in
         # which `visible` looks them up (bisection is fastest on sorted keys)
         by_u = np.argsort(lo[:, 0])
-        order = by_u[np.argsort(owner[by_u].astype(np.int32), kind="stable")]
-        #: per kept triangle, in that order: its caster, its box, and a table of what the
-        #: pair test reads (one row gather per pair): first corner (2-D), edges,
-        #: determinant, the corners' distances along the sun
-        self._owner = owner[order]
+        order = by_u[np.argsort(band_lo[by_u], kind="stable")]
+        #: per kept triangle, in that order: its caster, first band, band count, box, and
+        #: a table of what the pair test reads (one row gather per pair): first corner
+        #: (2-D), edges, determinant, the corners' distances along the sun
+        self._owner, self._band_lo = owner[order], band_lo[order]
+        self._band_count = self._band_count[order]
         self._lo_u, self._hi_u = lo[order, 0], hi[order, 0]
         self._lo_v, self._hi_v = lo[order, 1], hi[order, 1]
         self._table = np.concatenate([a0, e1, e2, det[:, None], At], axis=1)[order]  # M x 10
         self._has = np.bincount(self._owner, minlength=n) > 0  # casters with a triangle
         # the casters' reach along u (padded), which the buckets divide
-        pad = self.BOX_PAD_M
         self._u_lo = self.centres2[:, 0] - self.radii - pad
         self._u_hi = self.centres2[:, 0] + self.radii + pad
         if self._has.any():
             self._reach = (float(self._u_lo[self._has].min()), float(self._u_hi[self._has].max()))
             span = self._reach[1] - self._reach[0]
             self._per_m = self.BUCKETS / span if span > 0 else 1.0
+
+    def _band(self, v: np.ndarray, caster: np.ndarray) -> np.ndarray:
+        """Global id of the band of caster `caster` holding each v (m); never decreasing in
+        v for one caster, so a v range's points lie in its ends' bands and those between."""
+        k = np.floor((v - self._band_v0[caster]) * self._band_per_m[caster])
+        k = np.clip(k, 0, self._bands[caster] - 1).astype(np.int64)
+        return self._band0[caster] + k
 
     def _bucket(self, u: np.ndarray) -> np.ndarray:
         """Bucket of each u (m): 1..BUCKETS across the casters' reach, 0 before it and
@@ -243,26 +268,32 @@ class CasterShadows:
         ci, pt = ci[near], pt[near]
         if not pt.size:
             return visible
-        # each triangle's candidates: those of its caster whose u lies in its box's u
-        # range, found by bisection on the key (caster, rank of u among the candidates'),
+        # each triangle's candidates: those in its box's bands whose u lies in its box's
+        # u range, found by bisection on the key (band, rank of u among the candidates'),
         # in whose order they are put (rank: how many candidates' u are smaller)
         u = u[near]
         us = np.sort(u)
         stride = len(us) + 1
-        key = ci * stride + np.searchsorted(us, u, side="left")
+        key = self._band(P2[pt, 1], ci) * stride + np.searchsorted(us, u, side="left")
         by_key = np.argsort(key, kind="stable")
         key, pt = key[by_key], pt[by_key]
-        base = self._owner * stride
         lo_rank = np.searchsorted(us, self._lo_u, side="left")  # how many u < lo
         hi_rank = np.searchsorted(us, self._hi_u, side="right")  # how many u <= hi
-        tfirst = np.searchsorted(key, base + lo_rank, side="left")
-        tcount = np.searchsorted(key, base + hi_rank, side="left") - tfirst
-        visible[self._hidden(tfirst, tcount, pt, P2, Pt)] = False
+        tris, firsts, counts = [], [], []
+        for m in range(int(self._band_count.max())):  # the triangles' first bands, ...
+            tri = np.flatnonzero(self._band_count > m) if m else np.arange(len(lo_rank))
+            base = (self._band_lo[tri] + m) * stride
+            first = np.searchsorted(key, base + lo_rank[tri], side="left")
+            tris.append(tri)
+            firsts.append(first)
+            counts.append(np.searchsorted(key, base + hi_rank[tri], side="left") - first)
+        tri, first, count = (np.concatenate(x) for x in (tris, firsts, counts))
+        visible[self._hidden(tri, first, count, pt, P2, Pt)] = False
         return visible
 
-    def _hidden(self, tfirst, tcount, cand, P2, Pt) -> np.ndarray:
-        """The points that a triangle hides: triangle m's candidates are
-        cand[tfirst[m] : tfirst[m] + tcount[m]]."""
+    def _hidden(self, tri_of, tfirst, tcount, cand, P2, Pt) -> np.ndarray:
+        """The points that a triangle hides: triangle tri_of[m] has the candidates
+        cand[tfirst[m] : tfirst[m] + tcount[m]] (a triangle may have several such runs)."""
         hidden = []
         # triangles in chunks of at most chunk_elems candidate pairs
         ends = np.cumsum(tcount)
@@ -270,9 +301,9 @@ class CasterShadows:
         while m0 < len(tcount):
             start = ends[m0 - 1] if m0 else 0
             m1 = max(m0 + 1, int(np.searchsorted(ends, start + self.chunk_elems, side="right")))
-            tri, at = _ranges(tfirst[m0:m1], tcount[m0:m1])
-            if tri.size:
-                tri += m0
+            run, at = _ranges(tfirst[m0:m1], tcount[m0:m1])
+            if run.size:
+                tri = tri_of[m0:m1][run]
                 pt = cand[at]
                 v = P2[pt, 1]
                 keep = (v >= self._lo_v[tri]) & (v <= self._hi_v[tri])

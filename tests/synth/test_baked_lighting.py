@@ -100,6 +100,13 @@ def test_caster_shadows_match_every_ray_against_every_triangle():
     p = np.concatenate([rng.uniform([-5, -5, 0], [5, 5, 2.5], (1500, 3)), *own])
     s = _sun(-30.0, 50.0)
     vis = CasterShadows(s, casters, chunk_elems=5000).visible(p)
+
+    class OneBand(CasterShadows):  # each disc one band along v: the plain u bisection
+        MAX_BANDS = 1
+
+    one = OneBand(s, casters, chunk_elems=5000)
+    assert one._bands.max() <= 3 < CasterShadows(s, casters)._bands.max()
+    np.testing.assert_array_equal(one.visible(p), vis)
     e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
     pv = np.cross(s, e2)
     det = np.einsum("mj,mj->m", e1, pv)
