@@ -60,7 +60,8 @@ def heightfield_sun_visibility(
     """N bools: True where the ray from the point towards the sun clears the terrain.
 
     Marches every ray at half a grid cell per step until it rises above the highest
-    terrain point, leaves the grid, or passes TERRAIN_EPS_M below the bilinear surface.
+    terrain point, leaves the grid, or passes TERRAIN_EPS_M below the bilinear surface
+    (looked up only where the ray is not clear above the highest corner of its cell).
     """
     p = np.asarray(points_world, float).reshape(-1, 3)
     s = np.asarray(sun_dir, float)
@@ -77,12 +78,21 @@ def heightfield_sun_visibility(
     ny, nx = h.shape
     x_lo, x_hi = hf.x0, hf.x0 + (nx - 1) * hf.dx
     y_lo, y_hi = hf.y0, hf.y0 + (ny - 1) * hf.dy
+    # the highest corner of each grid cell: where a ray point lies above it (with a
+    # margin far beyond rounding) the bilinear surface cannot be above it, so the surface
+    # is looked up only for the points near or below their cell's top
+    top = np.maximum(np.maximum(h[:-1, :-1], h[:-1, 1:]), np.maximum(h[1:, :-1], h[1:, 1:]))
     active = np.flatnonzero(p[:, 2] < hmax)
     t = dt
     while active.size:
         q = p[active] + t * s
         inside = (q[:, 0] >= x_lo) & (q[:, 0] <= x_hi) & (q[:, 1] >= y_lo) & (q[:, 1] <= y_hi)
-        below = q[:, 2] < hf.height_at(q[:, 0], q[:, 1]) - TERRAIN_EPS_M
+        ix, iy = hf.cell_of(q[:, 0], q[:, 1])
+        near = np.flatnonzero(q[:, 2] < top[iy, ix] - TERRAIN_EPS_M + 1e-9)
+        below = np.zeros(len(q), bool)
+        if near.size:
+            qn = q[near]
+            below[near] = qn[:, 2] < hf.height_at(qn[:, 0], qn[:, 1]) - TERRAIN_EPS_M
         blocked = inside & below
         visible[active[blocked]] = False
         keep = inside & ~blocked & (q[:, 2] < hmax)

@@ -68,6 +68,13 @@ class Heightfield:
     dy: float
     heights: np.ndarray
 
+    def cell_of(self, x: np.ndarray | float, y: np.ndarray | float):
+        """(ix, iy): the grid cell whose corners `height_at` interpolates at (x, y) (m)."""
+        ny, nx = self.heights.shape
+        fx = np.clip((np.asarray(x, float) - self.x0) / self.dx, 0, nx - 1 - 1e-9)
+        fy = np.clip((np.asarray(y, float) - self.y0) / self.dy, 0, ny - 1 - 1e-9)
+        return np.floor(fx).astype(int), np.floor(fy).astype(int)
+
     def height_at(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """Bilinear height (m); points outside the grid take the nearest edge."""
         ny, nx = self.heights.shape

@@ -158,3 +158,40 @@ def test_shadows_from_meshes_equal_those_of_casters():
     assert 100 < (~vis).sum() < len(p) - 100
     np.testing.assert_array_equal(b.visible(p), vis)
     assert CasterShadows.from_meshes(s, []).visible(p).all()
+
+
+def _march_every_step(p, s, hf):
+    """The heightfield march looking the surface up at every step (the plain version)."""
+    from synth.baked_lighting import TERRAIN_EPS_M
+
+    visible = np.ones(len(p), bool)
+    hmax = float(hf.heights.max())
+    ny, nx = hf.heights.shape
+    dt = 0.5 * min(hf.dx, hf.dy) / max(float(np.hypot(s[0], s[1])), 1e-6)
+    active, t = np.flatnonzero(p[:, 2] < hmax), dt
+    while active.size:
+        q = p[active] + t * s
+        inside = (q[:, 0] >= hf.x0) & (q[:, 0] <= hf.x0 + (nx - 1) * hf.dx)
+        inside &= (q[:, 1] >= hf.y0) & (q[:, 1] <= hf.y0 + (ny - 1) * hf.dy)
+        blocked = inside & (q[:, 2] < hf.height_at(q[:, 0], q[:, 1]) - TERRAIN_EPS_M)
+        visible[active[blocked]] = False
+        active = active[inside & ~blocked & (q[:, 2] < hmax)]
+        t += dt
+    return visible
+
+
+def test_heightfield_visibility_equals_the_march_at_every_step():
+    # rough random relief, points on it, just above it and below it, suns low and high
+    rng = np.random.default_rng(4)
+    h = np.cumsum(np.cumsum(rng.normal(0, 0.01, (60, 80)), 0), 1)
+    hf = Heightfield(-4.0, -3.0, 0.1, 0.1, h - h.mean())
+    x, y = rng.uniform(-4.5, 4.5, 4000), rng.uniform(-3.5, 3.5, 4000)
+    z = hf.height_at(x, y) + rng.choice([0.0, 0.004, 0.006, -0.01, 0.05], 4000)
+    p = np.stack([x, y, z], axis=1)
+    shaded = []
+    for az, el in ((20.0, 8.0), (200.0, 15.0), (300.0, 70.0)):
+        s = _sun(az, el)
+        want = _march_every_step(p, s, hf)
+        shaded.append(int((~want).sum()))
+        np.testing.assert_array_equal(heightfield_sun_visibility(p, s, hf), want)
+    assert min(shaded[:2]) > 300 and max(shaded) < len(p) - 300, shaded
