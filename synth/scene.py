@@ -592,11 +592,19 @@ def _part(name, vertices, faces, normals, albedo, material, index, pos, static=T
     )
 
 
-def _ground_position(hf: Heightfield, obj: ObjectDef) -> tuple[float, float, float]:
-    if len(obj.position_m) == 3:
-        return obj.position_m  # centre given
-    x, y = obj.position_m
-    return (x, y, float(hf.height_at(x, y)) + _half_height(obj.shape, obj.size_m))
+def _ground_positions(hf: Heightfield, objs) -> list[tuple[float, float, float]]:
+    """Each object's centre (m, world): as given, or resting on the terrain at its (x, y)
+    (the terrain under all of them looked up at once, the same numbers as one by one)."""
+    flat = [o.position_m for o in objs if len(o.position_m) == 2]
+    ground = iter(hf.height_at(*np.array(flat, float).T) if flat else ())
+    out = []
+    for o in objs:
+        if len(o.position_m) == 3:
+            out.append(o.position_m)  # centre given
+        else:
+            x, y = o.position_m
+            out.append((x, y, float(next(ground)) + _half_height(o.shape, o.size_m)))
+    return out
 
 
 @functools.lru_cache(maxsize=4)
@@ -663,13 +671,12 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
     parts = [_terrain_mesh(hf, scene.terrain, seed), _skirt_mesh(hf, scene.terrain)]
     # (name, vertices, faces, face normals or None, albedo, material, index, pos, static)
     meshes = []
-    tpos = _ground_position(hf, scene.target)
+    tpos, *object_pos = _ground_positions(hf, [scene.target, *scene.objects])
     tv, tf, tfn = _shape_arrays(scene.target.shape, scene.target.size_m)
     meshes.append(("target", tv, tf, tfn, scene.target.albedo, "target", INDEX_TARGET, tpos, False))
     spheres = []
     keep = [np.zeros(3), np.asarray(tpos)]
-    for i, o in enumerate(scene.objects):
-        pos = _ground_position(hf, o)
+    for i, (o, pos) in enumerate(zip(scene.objects, object_pos, strict=True)):
         ov, of, ofn = _shape_arrays(o.shape, o.size_m)
         meshes.append(
             (f"object{i}", ov, of, ofn, o.albedo, "distractor", INDEX_BACKGROUND, pos, True)
