@@ -511,7 +511,7 @@ def vertex_normals(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]
     F = np.concatenate(
         [np.asarray(f, np.int64) + o for (_, f, _), o in zip(meshes, starts, strict=True)]
     )
-    fn, valid, angles = _face_normals_and_angles(V[F])
+    fn, valid, angles = _face_normals_and_angles(V, F)
     if not valid.all():  # trimesh pads degenerate faces' normals with zeros
         padded = np.zeros((len(F), 3))
         padded[valid] = fn
@@ -536,22 +536,23 @@ def vertex_normals(meshes: list[tuple[np.ndarray, np.ndarray, np.ndarray | None]
     return [N[a : a + n] for a, n in zip(starts, sizes, strict=True)]
 
 
-def _face_normals_and_angles(tri: np.ndarray):
+def _face_normals_and_angles(V: np.ndarray, F: np.ndarray):
     """trimesh.triangles.normals (unit normals of the valid faces, the valid mask) and
-    trimesh.triangles.angles (corner angles, rad; zero for degenerate faces) of M x 3 x 3
-    triangles, with the same arithmetic (numpy's cross product written out, trimesh's
-    unitize and row dot) but each edge made once and contiguous."""
+    trimesh.triangles.angles (corner angles, rad; zero for degenerate faces) of the
+    triangles `V[F]`, with the same arithmetic (numpy's cross product written out,
+    trimesh's unitize and row dot) but each edge made once and contiguous."""
     from trimesh import util
     from trimesh.constants import tol
 
-    e01, e02, e12 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], tri[:, 2] - tri[:, 1]
+    c0, c1, c2 = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    e01, e02, e12 = c1 - c0, c2 - c0, c2 - c1
     cross = np.empty_like(e01)  # numpy.cross(e01, e12): a1 b2 - a2 b1, a2 b0 - a0 b2, ...
     cross[:, 0] = e01[:, 1] * e12[:, 2] - e01[:, 2] * e12[:, 1]
     cross[:, 1] = e01[:, 2] * e12[:, 0] - e01[:, 0] * e12[:, 2]
     cross[:, 2] = e01[:, 0] * e12[:, 1] - e01[:, 1] * e12[:, 0]
     normals, valid = util.unitize(cross, check_valid=True)
     u, v, w = util.unitize(e01), util.unitize(e02), util.unitize(e12)
-    angles = np.zeros((len(tri), 3))
+    angles = np.zeros((len(F), 3))
     angles[:, 0] = np.arccos(np.clip(util.diagonal_dot(u, v), -1, 1))
     angles[:, 1] = np.arccos(np.clip(util.diagonal_dot(-u, w), -1, 1))
     angles[:, 2] = np.pi - angles[:, 0] - angles[:, 1]
