@@ -100,6 +100,13 @@ def test_caster_shadows_match_every_ray_against_every_triangle():
     p = np.concatenate([rng.uniform([-5, -5, 0], [5, 5, 2.5], (1500, 3)), *own])
     s = _sun(-30.0, 50.0)
     vis = CasterShadows(s, casters, chunk_elems=5000).visible(p)
+
+    class OneBand(CasterShadows):  # each disc one band along v: the plain u bisection
+        MAX_BANDS = 1
+
+    one = OneBand(s, casters, chunk_elems=5000)
+    assert one._bands.max() <= 3 < CasterShadows(s, casters)._bands.max()
+    np.testing.assert_array_equal(one.visible(p), vis)
     e1, e2 = T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
     pv = np.cross(s, e2)
     det = np.einsum("mj,mj->m", e1, pv)
@@ -114,3 +121,77 @@ def test_caster_shadows_match_every_ray_against_every_triangle():
     assert not (inside & (np.abs(t - MESH_EPS_M) < 1e-6)).any()
     assert 300 < hidden.sum() < len(p) - 300  # both kinds well represented
     np.testing.assert_array_equal(~vis, hidden)
+
+
+def test_caster_shadows_edge_cases():
+    # no points; no casters; a caster seen edge-on along the sun (casts nothing) beside
+    # one that shades; points in no caster's reach
+    s = _sun(0.0, 90.0)  # straight down: the vertical fin is edge-on
+    fin = Caster.from_mesh(
+        np.array([[0.0, -1, 0.5], [0.0, 1, 0.5], [0.0, 0, 1.5]]), np.array([[0, 1, 2]])
+    )
+    roof = Caster.from_mesh(
+        np.array([[2.0, -1, 1], [4.0, -1, 1], [3.0, 1, 1]]), np.array([[0, 1, 2]])
+    )
+    shadows = CasterShadows(s, [fin, roof])
+    assert shadows.visible(np.zeros((0, 3))).shape == (0,)
+    p = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [3.0, 0.0, 2.0], [30.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(shadows.visible(p), [True, False, True, True])
+    assert CasterShadows(s, []).visible(p).all()
+    assert CasterShadows(s, [fin]).visible(p).all()
+
+
+def test_shadows_from_meshes_equal_those_of_casters():
+    rng = np.random.default_rng(8)
+    meshes = []
+    for _ in range(5):
+        m = trimesh.creation.icosphere(subdivisions=2, radius=0.5)
+        centre = rng.uniform([-3, -3, 0.8], [3, 3, 2])
+        meshes.append((m.vertices * rng.uniform(0.5, 1.5, 3) + centre, m.faces))
+    s = _sun(40.0, 60.0)
+    a = CasterShadows(s, [Caster.from_mesh(v, f) for v, f in meshes])
+    b = CasterShadows.from_meshes(s, meshes)
+    np.testing.assert_array_equal(a.radii, b.radii)
+    np.testing.assert_array_equal(a.centres2, b.centres2)
+    p = rng.uniform([-5, -5, -0.5], [5, 5, 0.3], (3000, 3))
+    vis = a.visible(p)
+    assert 100 < (~vis).sum() < len(p) - 100
+    np.testing.assert_array_equal(b.visible(p), vis)
+    assert CasterShadows.from_meshes(s, []).visible(p).all()
+
+
+def _march_every_step(p, s, hf):
+    """The heightfield march looking the surface up at every step (the plain version)."""
+    from synth.baked_lighting import TERRAIN_EPS_M
+
+    visible = np.ones(len(p), bool)
+    hmax = float(hf.heights.max())
+    ny, nx = hf.heights.shape
+    dt = 0.5 * min(hf.dx, hf.dy) / max(float(np.hypot(s[0], s[1])), 1e-6)
+    active, t = np.flatnonzero(p[:, 2] < hmax), dt
+    while active.size:
+        q = p[active] + t * s
+        inside = (q[:, 0] >= hf.x0) & (q[:, 0] <= hf.x0 + (nx - 1) * hf.dx)
+        inside &= (q[:, 1] >= hf.y0) & (q[:, 1] <= hf.y0 + (ny - 1) * hf.dy)
+        blocked = inside & (q[:, 2] < hf.height_at(q[:, 0], q[:, 1]) - TERRAIN_EPS_M)
+        visible[active[blocked]] = False
+        active = active[inside & ~blocked & (q[:, 2] < hmax)]
+        t += dt
+    return visible
+
+
+def test_heightfield_visibility_equals_the_march_at_every_step():
+    # rough random relief, points on it, just above it and below it, suns low and high
+    rng = np.random.default_rng(4)
+    h = np.cumsum(np.cumsum(rng.normal(0, 0.01, (60, 80)), 0), 1)
+    hf = Heightfield(-4.0, -3.0, 0.1, 0.1, h - h.mean())
+    x, y = rng.uniform(-4.5, 4.5, 4000), rng.uniform(-3.5, 3.5, 4000)
+    z = hf.height_at(x, y) + rng.choice([0.0, 0.004, 0.006, -0.01, 0.05], 4000)
+    p = np.stack([x, y, z], axis=1)
+    shaded = []
+    for az, el in ((20.0, 8.0), (200.0, 15.0), (300.0, 70.0)):
+        s = _sun(az, el)
+        want = _march_every_step(p, s, hf)
+        shaded.append(int((~want).sum()))
+        np.testing.assert_array_equal(heightfield_sun_visibility(p, s, hf), want)
+    assert min(shaded[:2]) > 300 and max(shaded) < len(p) - 300, shaded
