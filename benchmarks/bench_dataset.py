@@ -251,7 +251,12 @@ def bench_workers(resolution: str, count: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=12, help="pyrender samples")
-    ap.add_argument("--blender-samples", type=int, default=2, help="Blender draft samples")
+    ap.add_argument(
+        "--blender-samples",
+        type=int,
+        default=4,
+        help="Blender draft samples (4: one scene variant, its build shared as in a set)",
+    )
     ap.add_argument("--validation-samples", type=int, default=1, help="Blender validation")
     ap.add_argument(
         "--worker-samples", type=int, default=400, help="samples of the --workers 1/2 runs"
@@ -278,6 +283,9 @@ def main() -> None:
         res["load_average_1min"] = [load0, os.getloadavg()[0]]
         print(json.dumps({"dataset": res}, indent=1, allow_nan=False))
         return
+    if not a.skip_workers:  # first: a Blender session left in this process takes CPU
+        res["workers"] = bench_workers(a.resolution, a.worker_samples)
+        res["workers_speedup"] = res["workers"]["speedup_2_vs_1"]
     res["pyrender"] = bench_backend(
         "pyrender", "draft", a.resolution, a.samples, warmup=1, realism=a.realism
     )
@@ -288,9 +296,6 @@ def main() -> None:
         res["blender_validation"] = bench_backend(
             "blender", "validation", a.blender_resolution, a.validation_samples
         )
-    if not a.skip_workers:
-        res["workers"] = bench_workers(a.resolution, a.worker_samples)
-        res["workers_speedup"] = res["workers"]["speedup_2_vs_1"]
     # a shared machine: how busy it was (1-minute load average, start and end)
     res["load_average_1min"] = [load0, os.getloadavg()[0]]
     print(json.dumps({"dataset": res}, indent=1, allow_nan=False))
