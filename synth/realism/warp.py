@@ -461,9 +461,7 @@ def _supersampled_mask(backend: Backend, view: RenderView, plan: WarpPlan) -> np
     if w == 0:
         return np.zeros((plan.out.height, plan.out.width), bool)
     crop = dataclasses.replace(src2, width=w, height=h, cx=src2.cx - x0, cy=src2.cy - y0)
-    out = backend.render(
-        RenderView(view.T_world_cam, crop, view.T_world_target, want_mask=True)
-    )
+    out = backend.render(RenderView(view.T_world_cam, crop, view.T_world_target, want_mask=True))
     blurred = cv2.blur(out.mask.astype(np.float32), (2, 2))
     mx, my = sup.maps[sup.mid]
     if x0 or y0:

@@ -113,7 +113,7 @@ def test_dumps_compact_matches_the_standard_indenter(two_captures):
     docs = [
         capture_json(frames, {"scene": "flat", "seed": 0}, truth),
         {"a": [], "b": {}, "c": [[], [1, 2.5e-300, -0.0], {"x": [True, None, "s"]}]},
-        {"n": None, 1: "int key", 2.5: [1], True: [], "list of dicts": [{"k": 1}, {}]},
+        {"n": None, 1: "int key", 2.5: [1], False: [], "list of dicts": [{"k": 1}, {}]},
         [1, [2, [3, [4]]], "top-level list"],
         "a string",
         3.25,

@@ -323,10 +323,17 @@ def test_the_windowed_supersampled_mask_is_the_whole_source_one(flat_scene):
             assert xs.min() >= x0 and xs.max() < x0 + w, (x0, w, xs.min(), xs.max())
             assert ys.min() >= y0 and ys.max() < y0 + h, (y0, h, ys.min(), ys.max())
             mx, my = sup.maps[sup.mid]
-            ref = cv2.remap(
-                cv2.blur(full.astype(np.float32), (2, 2)), mx, my, cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_CONSTANT, borderValue=0,
-            ) >= 0.5
+            ref = (
+                cv2.remap(
+                    cv2.blur(full.astype(np.float32), (2, 2)),
+                    mx,
+                    my,
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=0,
+                )
+                >= 0.5
+            )
             differ.append(int((got != ref).sum()))
             sizes.append(int(ref.sum()))
     finally:
