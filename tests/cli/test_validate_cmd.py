@@ -75,10 +75,7 @@ class Spy:
 '''
 
 
-@pytest.fixture(scope="module")
-def fixed_set(tmp_path_factory):
-    """The CI set: pyrender, 320x240, 4 samples of both scenes, the target (a sphere) in
-    view of tracking-like eyes."""
+def _fixed_set(tmp_path_factory, realism: str):
     d = tmp_path_factory.mktemp("val")
     cfg = d / "c.toml"
     cfg.write_text(
@@ -100,8 +97,22 @@ def fixed_set(tmp_path_factory):
     )
     out = d / "set"
     args = ["dataset", "--resolution", "320x240", "--count", "4", "--seed", "11"]
-    assert main([*args, "--realism", "ideal", "--config", str(cfg), "--out", str(out)]) == 0
+    assert main([*args, "--realism", realism, "--config", str(cfg), "--out", str(out)]) == 0
     return out
+
+
+@pytest.fixture(scope="module")
+def fixed_set(tmp_path_factory):
+    """The CI set: pyrender, 320x240, 4 samples of both scenes, the target (a sphere) in
+    view of tracking-like eyes, the ideal rig."""
+    return _fixed_set(tmp_path_factory, "ideal")
+
+
+@pytest.fixture(scope="module")
+def realistic_set(tmp_path_factory):
+    """The same set from the realistic rig (`dataset`'s default): lens, exposure, sensor,
+    and the calibration and joint readings the rig reports off the truth."""
+    return _fixed_set(tmp_path_factory, "realistic")
 
 
 @pytest.fixture()
@@ -137,6 +148,22 @@ def test_the_project_stack_passes_the_fixed_set(fixed_set):
     assert set(doc["by"]["scene"]) == {"flat", "sand"} and set(doc["by"]["realism"]) == {"ideal"}
     assert len(doc["images"]) == 8
     assert (fixed_set / "validation.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_project_stack_on_the_realistic_set(realistic_set):
+    # measured on this set: 8/8 detected, none false, pixel error p95 0.38 px, bearing
+    # error median 0.094, p95 0.222, max 0.242 deg (the rig's reported calibration and
+    # joints are off the truth), stereo range error median 3.2 %, max 8.5 %; the gate at
+    # 0.3 deg is 1.35x the p95, and the bounds below 1.3-1.5x the measured figures
+    assert main(["validate", str(realistic_set), "--max-bearing-error-deg", "0.3"]) == 0
+    doc = _no_nan((realistic_set / "validation.json").read_text())
+    o = doc["overall"]
+    assert set(doc["by"]["realism"]) == {"realistic"}
+    assert o["images"] == 8 and o["detection_rate"] == 1.0 and o["false_detections"] == 0
+    assert o["pixel_error_px"]["p95"] <= 0.6
+    assert o["bearing_error_deg"]["max"] <= 0.35
+    assert o["stereo_range_error_pct"]["median"] <= 4.5
+    assert main(["validate", str(realistic_set), "--max-bearing-error-deg", "0.15"]) == 1
 
 
 def test_an_oracle_scores_near_zero_and_sees_no_truth(fixed_set, stacks):
