@@ -39,6 +39,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from hw.optics import Intrinsics
+from hw.transforms import apply_T, invert_T
 from synth.backend import Backend, RenderOutput, RenderView
 from synth.compiled import INDEX_TARGET
 
@@ -316,19 +317,7 @@ def apply_warp(plan: WarpPlan, src: RenderOutput, mask: np.ndarray | None = None
     mx, my = plan.maps[plan.mid]
     depth = None
     if mask is None and src.mask is not None:
-        # bilinear then a half threshold: the edge lands between source pixels where it
-        # belongs (nearest neighbour would jitter it by up to half a source pixel)
-        mask = (
-            cv2.remap(
-                np.asarray(src.mask, dtype=np.float32),
-                mx,
-                my,
-                cv2.INTER_LINEAR,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=0,
-            )
-            >= 0.5
-        )
+        mask = _warp_mask(src.mask, mx, my)
     if src.depth_m is not None:
         depth = cv2.remap(
             src.depth_m.astype(np.float32),
@@ -349,6 +338,21 @@ def apply_warp(plan: WarpPlan, src: RenderOutput, mask: np.ndarray | None = None
     return RenderOutput(
         radiance=np.ascontiguousarray(radiance), depth_m=depth, mask=mask, instance_ids=ids
     )
+
+
+def _warp_mask(mask: np.ndarray, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
+    """A source mask (bool, or a box-filtered float one) remapped bilinearly, then a half
+    threshold: the edge lands between source pixels where it belongs (nearest neighbour
+    would jitter it by up to half a source pixel). Outside the source: clear."""
+    warped = cv2.remap(
+        np.asarray(mask, dtype=np.float32),
+        mx,
+        my,
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
+    return warped >= 0.5
 
 
 #: source pixels (dx, dy) around a pixel's nearest one, nearest first (5x5 but the centre)
@@ -425,8 +429,8 @@ def _target_window(backend: Backend, view: RenderView, src2: Intrinsics):
     target = getattr(backend.scene, "target", None)
     if target is None:
         return 0, 0, 0, 0
-    T_cw = np.linalg.inv(np.asarray(view.T_world_cam, float))
-    c = T_cw[:3, :3] @ np.asarray(view.T_world_target, float)[:3, 3] + T_cw[:3, 3]
+    centre_world = np.asarray(view.T_world_target, float)[:3, 3]
+    c = apply_T(invert_T(np.asarray(view.T_world_cam, float)), centre_world[None])[0]
     r = 1.02 * target.bounding_radius_m
     if c[2] - r <= 1e-3:
         return None
@@ -462,14 +466,10 @@ def _supersampled_mask(backend: Backend, view: RenderView, plan: WarpPlan) -> np
         return np.zeros((plan.out.height, plan.out.width), bool)
     crop = dataclasses.replace(src2, width=w, height=h, cx=src2.cx - x0, cy=src2.cy - y0)
     out = backend.render(RenderView(view.T_world_cam, crop, view.T_world_target, want_mask=True))
-    blurred = cv2.blur(out.mask.astype(np.float32), (2, 2))
     mx, my = sup.maps[sup.mid]
     if x0 or y0:
         mx, my = mx - np.float32(x0), my - np.float32(y0)
-    warped = cv2.remap(
-        blurred, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0
-    )
-    return warped >= 0.5
+    return _warp_mask(cv2.blur(out.mask.astype(np.float32), (2, 2)), mx, my)
 
 
 def blur_samples(
