@@ -13,6 +13,10 @@ ball of one size (the scenes' `[target]` tables, a capture's `target`); and how 
 narrower than its true angular diameter the detections come out on the examples whose
 range is known (`perception.target_size`). With examples of several sizes, or not balls,
 and no --diameter-m, it records none: one eye then ranges from the ground plane.
+
+Whether the target is round (a ball, whose hidden part the visible arc of its outline
+completes) comes from the examples' recorded shapes where every example records one (a
+set of boxes, cylinders and balls is not round), else from their silhouettes.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -150,6 +154,17 @@ def _diameter(args: argparse.Namespace, ex: Examples) -> tuple[float | None, str
     return sizes[0], "the examples' target"
 
 
+def _round(ex: Examples, from_silhouettes: bool) -> tuple[bool, str]:
+    """(is the target round, why): the examples' recorded shapes when every example has
+    one, else what the silhouettes said (`learn_target_model`)."""
+    if ex.targets and None not in ex.targets:
+        shapes = sorted({t[0] for t in ex.targets})
+        if shapes == ["sphere"]:
+            return True, "round (the examples' targets are balls)"
+        return False, f"not round (the examples' targets are {'/'.join(shapes)})"
+    return from_silhouettes, f"{'' if from_silhouettes else 'not '}round (from the silhouettes)"
+
+
 def _check_inputs(args: argparse.Namespace) -> list[str]:
     """The scenes to render, after checking them and --resolution (before any render)."""
     from hw.spec import RigSpec, SpecError
@@ -197,6 +212,8 @@ def run(args: argparse.Namespace) -> int:
         model = learn_target_model(ex.pairs)
     except ValueError as exc:
         raise CliError(str(exc)) from None
+    round_target, shape = _round(ex, model.round_target)
+    model = replace(model, round_target=round_target)
     diameter, why = _diameter(args, ex)
     if diameter is None:
         size = f"no target size ({why}): one eye ranges from the ground plane"
@@ -211,6 +228,6 @@ def run(args: argparse.Namespace) -> int:
     model.save(out)
     print(
         f"learned from {len(ex.pairs)} images ({model.n_target_px} target px, "
-        f"{model.n_background_px} background px), {size}; wrote {out}"
+        f"{model.n_background_px} background px), {shape}, {size}; wrote {out}"
     )
     return 0

@@ -4,8 +4,15 @@ The stack sees each sample with the truth withheld: frames are built from captur
 images, joints, intrinsics and camera mounting, taking the camera's ``reported`` object
 (what the rig told perception: K, dist, joints, T_robot_cam, stamp_s, exposure_s) where
 the capture has one. Writes DIR/validation.json (schema chameleon.validation/1: overall
-figures, the same by scene, zoom, distance, occlusion and realism source, and one record
-per image; see synth.dataset.scoring for the definitions) and DIR/validation.png.
+figures, the same by scene, zoom, distance, occlusion, realism source and the target's
+shape, and one record per image; see synth.dataset.scoring for the definitions) and
+DIR/validation.png.
+
+The project's stack finds the target its model was learned for: the packaged model is
+the scenes' 0.30 m red ball. On a set of other targets (`dataset`'s default draws boxes,
+cylinders and balls of several sizes and shades), `--model FILE` runs it with a model
+learned for them (`chameleon learn-target` on the samples of another set, so that it is
+not scored on its own examples).
 
 A stack is any callable `MODULE:CALLABLE` taking ``frames: dict[str, hw.interface.Frame]``
 (cameras "left" and "right", no truth) and returning a dict in the perception.json layout
@@ -52,6 +59,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="MODULE:CALLABLE of the stack (see the module docstring for its signature)",
     )
     p.add_argument(
+        "--model",
+        default=None,
+        help="the project's stack with this target model (a `chameleon learn-target` file) "
+        "instead of the packaged one (the scenes' red ball)",
+    )
+    p.add_argument(
         "--max-bearing-error-deg",
         type=float,
         default=None,
@@ -64,10 +77,10 @@ class ProjectPerception:
     """The project's stack (perception.pipeline with the packaged target model), the
     signature `chameleon validate` calls."""
 
-    def __init__(self):
+    def __init__(self, model=None):
         from perception.pipeline import Perception
 
-        self.perception = Perception()
+        self.perception = Perception(model=model)
 
     def __call__(self, frames: dict) -> dict:
         dets = {side: self.perception.detect(f) for side, f in frames.items()}
@@ -97,6 +110,23 @@ def load_stack(text: str):
     return obj
 
 
+def _stack(args: argparse.Namespace):
+    """The stack to score: --perception's callable, or the project's with --model."""
+    if args.model is None:
+        return load_stack(args.perception)
+    if args.perception != DEFAULT_PERCEPTION:
+        raise CliError(
+            f"--model sets the project's stack's target model; --perception {args.perception} "
+            f"loads its own: give one of them"
+        )
+    from perception.target_model import TargetModel
+
+    try:
+        return ProjectPerception(TargetModel.load(args.model))
+    except ValueError as exc:
+        raise CliError(f"--model: {exc}") from None
+
+
 def reported_frames(cap_dir: Path) -> tuple[dict, dict]:
     """(frames without truth, capture.json) of one capture: each frame's joints,
     intrinsics, mounting and stamps are what the rig reported (the camera's ``reported``
@@ -119,7 +149,14 @@ def _groups(d: Path, name: str, cap: dict, default_realism: str) -> dict[str, st
     s = d / name / "sample.json"
     if s.is_file():
         realism = json.loads(s.read_text()).get("realism", realism)
-    return {"sample": name, "scene": str(cap.get("scene", "unknown")), "realism": realism}
+    target = cap.get("target")
+    shape = target.get("shape") if isinstance(target, dict) else None
+    return {
+        "sample": name,
+        "scene": str(cap.get("scene", "unknown")),
+        "realism": realism,
+        "shape": shape if isinstance(shape, str) else "unknown",
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -136,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     names = _captures(d)
     if not names:
         raise CliError(f"{d}/recording.json lists no captures")
-    stack = load_stack(args.perception)
+    stack = _stack(args)
     man = d / "manifest.json"
     realism = (
         json.loads(man.read_text())["job"].get("realism", "unknown") if man.is_file() else "unknown"
@@ -158,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
     doc = {
         "schema": SCHEMA,
         "perception": args.perception,
+        "model": args.model,
         "samples": len(names),
         "max_bearing_error_deg": x,
         "passed": passed,

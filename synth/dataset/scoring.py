@@ -15,7 +15,7 @@ the perception.json layout (`chameleon perceive`):
 
 `summarise` reports detection rate (true detections / visible images), false detections,
 and median, 95th percentile and max of each error, overall and by scene, zoom, distance,
-occlusion and realism source.
+occlusion, realism source and the target's shape.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def stereo_true_range_m(cap: dict) -> float:
 def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[str, Any]]:
     """Per-image records of one sample: `cap` its capture.json, `result` the stack's
     output ({"cameras": {side: {...}}, "stereo": {...} or absent}), `groups` the sample's
-    scene and realism source."""
+    scene, realism source and target shape."""
     records = []
     true_dets = {}
     for side, c in cap["cameras"].items():
@@ -142,7 +142,7 @@ def _summary(records: list[dict]) -> dict[str, Any]:
     }
 
 
-BREAKDOWNS = ("scene", "zoom", "distance", "occlusion", "realism")
+BREAKDOWNS = ("scene", "zoom", "distance", "occlusion", "realism", "shape")
 
 
 def summarise(records: list[dict]) -> dict[str, Any]:

@@ -89,3 +89,17 @@ def test_learn_target_records_no_size_for_mixed_targets():
         d, msg = _diameter(args, Examples(targets=targets))
         assert d is None and why in msg
     assert _diameter(args, Examples(targets=[("sphere", 0.3)] * 2)) == (0.3, "the examples' target")
+
+
+def test_learn_target_takes_roundness_from_the_recorded_shapes():
+    """A set of balls, boxes and cylinders is not a round target, whatever the median
+    silhouette looks like (learned from such a set, the silhouettes said round); without
+    a recorded shape for every example the silhouettes decide."""
+    from cli.learn_target_cmd import Examples, _round
+
+    mixed = Examples(targets=[("sphere", 0.3), ("box", 0.3), ("cylinder", 0.2)])
+    why = "not round (the examples' targets are box/cylinder/sphere)"
+    assert _round(mixed, True) == (False, why)
+    assert _round(Examples(targets=[("sphere", 0.3), ("sphere", 0.4)]), False)[0] is True
+    for silhouettes in (True, False):
+        assert _round(Examples(targets=[("box", 0.3), None]), silhouettes)[0] is silhouettes

@@ -144,8 +144,9 @@ def test_the_project_stack_passes_the_fixed_set(fixed_set):
     o = doc["overall"]
     assert o["images"] == 8 and o["visible"] >= 6
     assert o["detection_rate"] >= 0.75  # measured 1.0; one image in four may be missed
-    assert set(doc["by"]) == {"scene", "zoom", "distance", "occlusion", "realism"}
+    assert set(doc["by"]) == {"scene", "zoom", "distance", "occlusion", "realism", "shape"}
     assert set(doc["by"]["scene"]) == {"flat", "sand"} and set(doc["by"]["realism"]) == {"ideal"}
+    assert set(doc["by"]["shape"]) == {"sphere"} and doc["model"] is None
     assert len(doc["images"]) == 8
     assert (fixed_set / "validation.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -225,9 +226,26 @@ def test_frames_carry_the_reported_calibration(fixed_set, stacks, tmp_path):
     assert np.allclose(right.intrinsics.K, cap["cameras"]["right"]["K"])
 
 
+def test_the_project_stack_with_another_target_model(fixed_set, tmp_path):
+    """--model replaces the packaged model: one that calls every colour background finds
+    nothing where the packaged one finds every target."""
+    from perception.target_model import DEFAULT_MODEL_PATH
+
+    doc = json.loads(DEFAULT_MODEL_PATH.read_text())
+    doc["llr"] = [-1.0] * len(doc["llr"])
+    model = tmp_path / "nothing.json"
+    model.write_text(json.dumps(doc))
+    assert main(["validate", str(fixed_set), "--model", str(model)]) == 0
+    v = _no_nan((fixed_set / "validation.json").read_text())
+    assert v["model"] == str(model) and v["overall"]["detection_rate"] == 0.0
+    assert v["overall"]["false_detections"] == 0
+
+
 @pytest.mark.parametrize(
     "extra, words",
     [
+        (["--model", "missing.json"], ["--model", "cannot read"]),
+        (["--model", "m.json", "--perception", "json:dumps"], ["give one of them"]),
         (["--perception", "nope"], ["MODULE:CALLABLE"]),
         (["--perception", "json:nothing_here"], ["cannot load"]),
         (["--max-bearing-error-deg", "-1"], ["positive"]),
@@ -243,3 +261,11 @@ def test_bad_input(fixed_set, capsys, extra, words):
 def test_not_a_set(tmp_path, capsys):
     assert main(["validate", str(tmp_path)]) == 2
     assert "recording.json" in capsys.readouterr().err
+
+
+def test_records_are_grouped_by_the_targets_shape(tmp_path):
+    from cli.validate_cmd import _groups
+
+    for target, shape in [({"shape": "box"}, "box"), ({}, "unknown"), (None, "unknown")]:
+        g = _groups(tmp_path, "s", {"scene": "flat", "target": target}, "ideal")
+        assert g == {"sample": "s", "scene": "flat", "realism": "ideal", "shape": shape}
