@@ -5,8 +5,11 @@ the perception.json layout (`chameleon perceive`):
 
 - the target is *visible* when its truth says so (any pixel of its mask);
 - a detection is *true* when the target is visible and the detected centre lies within
-  its true bounding box grown by `GATE_FRACTION` of the box's size plus `GATE_PX` on every
-  side; any other detection is a *false detection*;
+  the box around its visible part and the projection of its true centre (which lies
+  outside the visible part where the target is mostly hidden or cut by the image border,
+  and a stack that completes a ball's hidden part puts its centre there), grown by
+  `GATE_FRACTION` of the box's size plus `GATE_PX` on every side; any other detection is a
+  *false detection*;
 - pixel error: detected centre to the projection of the target's true centre (px);
 - bearing error: the angle between the detected and the true bearing directions (deg),
   both from the camera's optical centre in the robot's axes;
@@ -88,6 +91,9 @@ def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[s
             ok = False
             if rec["visible"] and t["bbox_px"] is not None:
                 x0, y0, x1, y1 = t["bbox_px"]
+                if t["center_px"] is not None:
+                    cu, cv = t["center_px"]
+                    x0, y0, x1, y1 = min(x0, cu), min(y0, cv), max(x1, cu), max(y1, cv)
                 gx = GATE_FRACTION * (x1 - x0 + 1) + GATE_PX
                 gy = GATE_FRACTION * (y1 - y0 + 1) + GATE_PX
                 ok = x0 - gx <= u <= x1 + gx and y0 - gy <= v <= y1 + gy

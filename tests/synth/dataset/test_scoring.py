@@ -1,0 +1,36 @@
+"""Scoring detections against a set's truth: which detections count as true."""
+
+from synth.dataset.scoring import score_sample
+
+
+def _cap(bbox, center):
+    target = {
+        "visible": True,
+        "visible_fraction": 0.2,
+        "range_m": 5.0,
+        "bbox_px": bbox,
+        "center_px": center,
+        "bearing_deg": {"azimuth": 0.0, "elevation": 0.0},
+    }
+    return {"cameras": {"left": {"target": target, "focal_mm": 8.0}}}
+
+
+def _det(u, v):
+    bearing = {"azimuth": 0.1, "elevation": 0.0}
+    return {"cameras": {"left": {"detected": True, "center_px": [u, v], "bearing_deg": bearing}}}
+
+
+def test_a_mostly_hidden_targets_true_centre_counts_as_on_it():
+    # a ball cut by the image's left border: 21 px of it show, its centre is 40 px out.
+    # The box of the visible part alone, grown by a quarter and 3 px, ends at x = -8.25
+    cap = _cap([0, 10, 20, 30], [-40.0, 20.0])
+    for (u, v), true in [((-38.0, 21.0), True), ((10.0, 20.0), True), ((-60.0, 20.0), False)]:
+        (rec,) = score_sample(cap, _det(u, v), {})
+        assert rec["true_detection"] is true and rec["false_detection"] is not true
+        if true:
+            assert abs(rec["pixel_error_px"] - ((u + 40.0) ** 2 + (v - 20.0) ** 2) ** 0.5) < 1e-9
+    # the box around both is 61 x 21 px, grown by 18.25 px on x and 8.25 px on y
+    (rec,) = score_sample(cap, _det(-57.0, 20.0), {})
+    assert rec["true_detection"]  # 17 px left of the true centre
+    (rec,) = score_sample(cap, _det(10.0, 50.0), {})
+    assert not rec["true_detection"]  # 20 px below the visible part
