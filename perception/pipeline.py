@@ -55,6 +55,12 @@ from perception.target_model import TargetModel
 from perception.tracker import ColourParticleFilter, TrackerConfig, TrackState
 
 HC_MAX_WIDTH = 320
+#: a silhouette is a ball's when its outline runs unbroken along the fitted circle for
+#: this share of the circumference (used where the model is not known to be round).
+#: Measured on 400 rendered images of the default randomisation (seed 5), learned model:
+#: balls of at least 60 px 0.16 and up, boxes and cylinders at most 0.125; on another
+#: 400 (seed 777) balls 0.148 and up, boxes and cylinders 0.106 but one 231 px fragment
+DISC_ARC_MIN = 0.14
 
 
 @dataclass(frozen=True)
@@ -228,8 +234,18 @@ class Perception:
         the refined region's outline is fitted too, and the circle a larger share of its
         own outline lies on wins (a dropped band of the ball keeps the first, a merged
         neighbour's straight edges lose it). Failing a circle, the centre of the disc a
-        straight cut's uncut extent implies."""
+        straight cut's uncut extent implies.
+
+        A model not known to be round (learned from boxes, cylinders and balls) takes the
+        circle only where this silhouette's outline runs along it for `DISC_ARC_MIN` of
+        its circumference: a ball's rim does, a box's or a cylinder's outline meets such
+        a circle only at its corners. Else the region's centroid. Under about 20 px
+        across, a pixelated box's corner can run as far along a circle as a ball's rim
+        (either centre is then within a few pixels of the other)."""
         if not self.model.round_target:
+            arc = arc_circle(outline, image_size)
+            if arc is not None and arc.arc_fraction >= DISC_ARC_MIN:
+                return arc.center_px
             return ref.center_px
         arc = arc_circle(outline, image_size)
         x0, y0, x1, y1 = ref.bbox

@@ -105,11 +105,39 @@ class ArcCircle:
     #: outline points on the circle, and outline points considered (border points left out)
     n_on: int
     n_points: int
+    #: the longest stretch of consecutive outline points on the circle (`longest_run`)
+    run_points: int = 0
 
     @property
     def support(self) -> float:
         """Share of the outline's points (image border left out) on the circle."""
         return self.n_on / max(self.n_points, 1)
+
+    @property
+    def arc_fraction(self) -> float:
+        """The longest unbroken stretch of the outline on the circle, as a share of the
+        circle's circumference (outline points lie about a pixel apart). A ball's visible
+        arc is one long stretch; a box's or a cylinder's outline meets a circle through
+        its corners only there, a few pixels each."""
+        return self.run_points / (2.0 * math.pi * max(self.radius_px, 1e-9))
+
+
+def longest_run(on: np.ndarray, max_gap: int = 2) -> int:
+    """Length in points of the longest stretch of a closed outline whose points are on
+    (`on`, in outline order), bridging gaps of at most `max_gap` points off (pixel noise
+    on a ball's rim); the whole outline when every gap is bridged."""
+    idx = np.flatnonzero(on)
+    n = len(on)
+    if idx.size == 0:
+        return 0
+    steps = np.diff(np.concatenate([idx, idx[:1] + n]))  # from each on point to the next
+    breaks = np.flatnonzero(steps > max_gap + 1)
+    if breaks.size == 0:
+        return n
+    # a stretch runs from the on point after one break to the on point ending the next
+    starts = idx[(breaks + 1) % idx.size]
+    ends = idx[np.roll(breaks, -1)]
+    return int(((ends - starts) % n + 1).max())
 
 
 def arc_circle(
@@ -173,4 +201,5 @@ def arc_circle(
         fres = np.hypot(pts[:, 0] - fx, pts[:, 1] - fy) - fr
         if math.isfinite(fx + fy + fr) and (fres <= 2 * tol_px).all():
             cx, cy, rr = fx, fy, fr
-    return ArcCircle((cx, cy), rr, int(on.sum()), int(inner.sum()))
+    on_fit = (np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - rr) < tol_px) & inner
+    return ArcCircle((cx, cy), rr, int(on.sum()), int(inner.sum()), longest_run(on_fit))

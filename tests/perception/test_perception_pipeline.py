@@ -93,3 +93,25 @@ def test_bad_input_is_named(perception):
         Perception(model=perception.model).track(make_frame(scene(1)[0], "right"))
     with pytest.raises(ValueError, match="at least one frame"):
         decide_scan([], perception)
+
+
+def test_a_model_not_known_round_completes_only_a_balls_arc(perception):
+    """With a model learned from targets of several shapes (not known to be round), a
+    half-hidden disc is still centred on its circle, and a red box on its own centroid."""
+    import dataclasses
+
+    from perception_synthetic import RED_RGB, textured_ground
+
+    p = Perception(model=dataclasses.replace(perception.model, round_target=False))
+    c, r = (160.4, 120.3), 14.0
+    img, _ = scene(21, center=c, radius=r, distractors=0)
+    img[:, int(c[0]) + 3 :] = (90, 88, 85)  # a grey box hides the disc's right half
+    d = p.detect(make_frame(img))
+    ys, xs = np.nonzero(perception.model.pixel_llr(img) > 0)
+    assert d.detected and math.hypot(d.center_px[0] - c[0], d.center_px[1] - c[1]) < 0.5
+    assert abs(xs.mean() - c[0]) > 4  # the visible part's centroid is far from it
+    box = textured_ground(22).astype(np.float32)
+    box[100:130, 150:190] = RED_RGB  # a 40 x 30 px red box face
+    box = np.clip(np.rint(box), 0, 255).astype(np.uint8)
+    d = p.detect(make_frame(box))
+    assert d.detected and math.hypot(d.center_px[0] - 169.5, d.center_px[1] - 114.5) < 0.5

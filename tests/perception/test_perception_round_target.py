@@ -165,3 +165,74 @@ def test_rendered_hidden_balls_are_centred_on_their_circle(scene):
     assert errs.max() < 2.0 and np.median(errs) < 0.8
     # the visible part's own centroid is 4-6 px off in the median
     assert np.median(errs) < 0.2 * np.median(visible_part)
+
+
+def _brute_longest_run(on, max_gap):
+    """Longest stretch of a closed sequence whose gaps of off points are <= max_gap,
+    from every start, counting the points it spans (first and last on)."""
+    n = len(on)
+    if not any(on):
+        return 0
+    best = 0
+    for s in range(n):
+        if not on[s]:
+            continue
+        end, gap = s, 0
+        for k in range(1, n):
+            if on[(s + k) % n]:
+                end, gap = s + k, 0
+            else:
+                gap += 1
+                if gap > max_gap:
+                    break
+        else:
+            return n  # every gap bridged all the way round
+        best = max(best, end - s + 1)
+    return best
+
+
+def test_longest_run_against_a_brute_force():
+    from perception.round_target import longest_run
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        n = int(rng.integers(1, 40))
+        on = rng.random(n) < rng.uniform(0.1, 0.95)
+        for gap in (0, 1, 2, 4):
+            assert longest_run(on, gap) == _brute_longest_run(list(on), gap), (on, gap)
+
+
+def _polygon(points) -> np.ndarray:
+    import cv2
+
+    m = np.zeros(SHAPE, np.uint8)
+    cv2.fillPoly(m, [np.round(np.array(points)).astype(np.int32)], 1)
+    return m > 0
+
+
+def _box_silhouette(s: float, yaw_deg: float) -> np.ndarray:
+    """A cube of edge s px seen a little from above: its top face a band over its sides."""
+    a = math.radians(yaw_deg)
+    w1, w2, t = s * math.cos(a), s * math.sin(a), 0.35 * s
+    half = (w1 + w2) / 2
+    pts = [(-half, -s / 2), (-half + w2, -s / 2 - t), (half, -s / 2 - t), (half, s / 2)]
+    pts += [(half - w2, s / 2), (-half, s / 2)]
+    return _polygon([(CX + u, CY + v) for u, v in pts])
+
+
+def test_a_balls_rim_runs_along_its_circle_and_a_boxs_outline_does_not():
+    """What tells a ball from a box where the model is not known to be round
+    (`perception.pipeline.DISC_ARC_MIN`, 0.14 of the circumference): measured 0.28-0.69
+    on the hidden discs here (6-25 px radius), at most 0.108 on boxes 20-60 px across.
+    Smaller boxes are pixelated enough for a corner to run along a circle as far (12 px:
+    up to 0.30), as the pipeline's docstring says."""
+    from perception.pipeline import DISC_ARC_MIN
+
+    for how in ["box corner", "slanted edge", "sliver", "cap", "post"]:
+        for r in (6.0, 10.0, 25.0):
+            a = arc_circle(outline_points(_hidden(r, how)), SHAPE[::-1])
+            assert a.arc_fraction > 0.2 > DISC_ARC_MIN, (how, r, a)
+    for s in (20, 30, 40, 60):
+        for yaw in (0, 10, 20, 30, 45):
+            a = arc_circle(outline_points(_box_silhouette(s, yaw)), SHAPE[::-1])
+            assert a is None or a.arc_fraction < DISC_ARC_MIN, (s, yaw, a)
