@@ -72,7 +72,43 @@ def load_config(path: str | Path | None = None) -> dict[str, Any]:
     user = _read(Path(path))
     merged = copy.deepcopy(default)
     _merge(merged, default, user, "", str(path))
+    _check_distractor_colours(merged, str(path))
     return merged
+
+
+def target_colour_limits(cfg: dict) -> tuple[float, float]:
+    """The largest green/red and blue/red of a target-coloured albedo (linear RGB): the
+    target's own largest (its green and blue maxima over its red minimum) times
+    1 + distractors.target_colour_gap."""
+    t, f = cfg["target"], 1.0 + cfg["distractors"]["target_colour_gap"]
+    red = t["red"][0]
+    if red <= 0.0:
+        return math.inf, math.inf
+    return f * t["green"][1] / red, f * t["blue"][1] / red
+
+
+def _check_distractor_colours(cfg: dict, file: str) -> None:
+    """Distractors must be able to get a colour that is not the target's: the largest
+    green/red or blue/red their ranges reach must pass `target_colour_limits`."""
+    dc = cfg["distractors"]
+    if dc["count"][1] == 0:
+        return
+    lg, lb = target_colour_limits(cfg)
+    kinds = []
+    if dc["reddish"] > 0:
+        kinds.append(("reddish", dc["reddish_green_of_red"][1], dc["reddish_blue_of_red"][1]))
+    if dc["reddish"] < 1:
+        lo, hi = dc["other_albedo"]
+        top = math.inf if lo <= 0 else hi / lo
+        kinds.append(("other", top, top))
+    for kind, g, b in kinds:
+        if not (g > lg or b > lb):
+            raise ConfigError(
+                f"{file}: {kind} distractors can only be the target's colour (green/red up "
+                f"to {g:.3g}, blue/red up to {b:.3g}; the target's, grown by "
+                f"distractors.target_colour_gap, reach {lg:.3g} and {lb:.3g}): narrow "
+                f"target.green/blue, widen the distractors' ranges or lower target_colour_gap"
+            )
 
 
 def _read(path: Path) -> dict[str, Any]:

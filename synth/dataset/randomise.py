@@ -4,8 +4,10 @@ Two levels, each from its own seeded generator:
 
 - a *variant* (`draw_variant`, generator ``[seed, v, 101]`` with v = i // views_per_variant):
   the scene (the set's scenes in turn), the terrain's roughness, the sun and sky, the added
-  distractors (some reddish) and the target's shape, size and shade of red. `variant_scene`
-  turns it into a scene definition (synth.scene.SceneDef), compiled with its own seed;
+  distractors (some reddish, none of the target's colour: one that is gets its colour again
+  from generator ``[seed, v, 103, k]``) and the target's shape, size and shade of red.
+  `variant_scene` turns it into a scene definition (synth.scene.SceneDef), compiled with
+  its own seed;
 - a *view* (`draw_view`, generator ``[seed, i, 202]``): the robot's pose on the terrain, the
   target's place (near or far, in or out of view, or partly behind a distractor), and the
   rig's joints and zooms, tracking-like (both eyes near the target at one zoom) or
@@ -31,6 +33,7 @@ from hw.spec import SIDES, RigSpec
 from hw.transforms import apply_T, invert_T
 from synth.body import Body
 from synth.compiled import CompiledScene
+from synth.dataset.config import target_colour_limits
 from synth.scene import ObjectDef, SceneDef, target_rest_position
 
 
@@ -40,6 +43,24 @@ def _u(rng: np.random.Generator, lo_hi) -> float:
 
 def _log_u(rng: np.random.Generator, lo_hi) -> float:
     return float(math.exp(rng.uniform(math.log(lo_hi[0]), math.log(lo_hi[1]))))
+
+
+#: draws of a target-coloured distractor's colour before giving up
+REDRAWS = 1000
+
+
+def target_coloured(albedo, cfg: dict) -> bool:
+    """Is linear RGB `albedo` the target's colour (`target_colour_limits`)?"""
+    r, g, b = albedo
+    lg, lb = target_colour_limits(cfg)
+    return g <= lg * r and b <= lb * r
+
+
+def _distractor_colours(rng: np.random.Generator, dc: dict) -> tuple[list, list]:
+    """(a reddish albedo, an other albedo): both drawn, whichever is used."""
+    r = _u(rng, dc["reddish_red"])
+    g, b = r * _u(rng, dc["reddish_green_of_red"]), r * _u(rng, dc["reddish_blue_of_red"])
+    return [r, g, b], [_u(rng, dc["other_albedo"]) for _ in range(3)]
 
 
 def variant_of(cfg: dict, i: int) -> int:
@@ -64,16 +85,26 @@ def draw_variant(cfg: dict, scenes: list[str], seed: int, v: int) -> dict[str, A
         sh = str(dc["shapes"][int(rng.integers(len(dc["shapes"])))])
         size = _u(rng, dc["size_m"])
         reddish = bool(rng.random() < dc["reddish"])
-        r = _u(rng, dc["reddish_red"])
-        g, b = r * _u(rng, dc["reddish_green_of_red"]), r * _u(rng, dc["reddish_blue_of_red"])
-        other = [_u(rng, dc["other_albedo"]) for _ in range(3)]
+        colours = _distractor_colours(rng, dc)
+        albedo = colours[0] if reddish else colours[1]
+        if target_coloured(albedo, cfg):  # drawn again from a stream of its own
+            again = np.random.default_rng([seed, v, 103, k])
+            for _ in range(REDRAWS):
+                albedo = _distractor_colours(again, dc)[0 if reddish else 1]
+                if not target_coloured(albedo, cfg):
+                    break
+            else:
+                raise ValueError(
+                    f"{REDRAWS} draws of a distractor's colour all fell within the target's; "
+                    f"widen distractors.reddish_*/other_albedo or lower target_colour_gap"
+                )
         distractors.append(
             {
                 "name": f"distractor{k}",
                 "shape": sh,
                 "size_m": size,
                 "position_m": [d * math.cos(az), d * math.sin(az)],
-                "albedo": [r, g, b] if reddish else other,
+                "albedo": albedo,
                 "reddish": reddish,
             }
         )

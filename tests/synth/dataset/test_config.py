@@ -48,3 +48,13 @@ def test_bad_files_name_file_and_key(tmp_path, text, words):
         load_config(f)
     for w in [str(f), *words]:
         assert w in str(e.value), str(e.value)
+
+
+def test_a_config_whose_distractors_can_only_be_target_coloured_is_refused(tmp_path):
+    f = tmp_path / "c.toml"
+    f.write_text("[distractors]\nreddish = 1.0\nreddish_green_of_red = [0.0, 0.2]\n")
+    f.write_text(f.read_text() + "reddish_blue_of_red = [0.0, 0.2]\n")
+    with pytest.raises(ConfigError, match="reddish distractors can only be the target's colour"):
+        load_config(f)
+    f.write_text("[distractors]\nreddish = 1.0\nreddish_green_of_red = [0.0, 0.3]\n")
+    assert load_config(f)["distractors"]["reddish"] == 1.0  # 0.3 > 1.5 x 0.06 / 0.35

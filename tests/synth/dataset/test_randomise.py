@@ -59,6 +59,31 @@ def test_variants_stay_in_their_ranges_and_some_distractors_are_reddish(cfg):
     assert abs(reddish / total - d["reddish"]) < 0.08
 
 
+def test_no_distractor_has_the_targets_colour(cfg, monkeypatch):
+    """A distractor whose green/red and blue/red both lie within 1.5x the target's largest
+    (0.06 / 0.35 for both) would be a second target: none is, though the ranges alone
+    make about one in 13 (a reddish one in 5.5): each is drawn again. Measured: 71
+    target-coloured draws for 807 distractors here."""
+    import synth.dataset.randomise as rnd
+
+    limit = 1.5 * 0.06 / 0.35  # by hand from default_config.toml
+    calls = []
+    real = rnd.target_coloured
+    monkeypatch.setattr(rnd, "target_coloured", lambda a, c: calls.append(real(a, c)) or calls[-1])
+    total = 0
+    for v in range(200):
+        for o in rnd.draw_variant(cfg, ["sand"], 1, v)["distractors"]:
+            r, g, b = o["albedo"]
+            total += 1
+            assert g > limit * r or b > limit * r, (v, o)
+            if o["reddish"]:
+                lo, hi = cfg["distractors"]["reddish_green_of_red"]
+                assert lo * r <= g <= hi * r  # still drawn from the reddish ranges
+    first = len(calls) - sum(calls)  # every draw that passed ends one distractor's draws
+    assert first == total
+    assert 0.04 * total <= sum(calls) <= 0.15 * total  # the rule had work to do
+
+
 def test_tracking_views_put_the_target_on_both_optical_axes(cfg, compiled):
     c = copy.deepcopy(cfg)
     c["rig"]["tracking_fraction"] = 1.0
