@@ -136,12 +136,15 @@ def _no_nan(text: str) -> dict:
 
 
 def test_the_project_stack_passes_the_fixed_set(fixed_set):
-    # the gate: measured p95 0.033 deg (max 0.034) on this set (4 samples, 8 images, all
-    # detected); 0.1 deg is 3x that, and a bearing off by a pixel at 6 mm (0.12 deg) fails
+    # the gate: measured median 0.026, p95 0.039 deg (max 0.040) on this set (4 samples, 8
+    # images, all detected), stereo range error median 0.04 %; 0.1 deg is 2.5x the p95, and
+    # a bearing off by a pixel at 6 mm (0.12 deg) fails
     assert main(["validate", str(fixed_set), "--max-bearing-error-deg", "0.1"]) == 0
     doc = _no_nan((fixed_set / "validation.json").read_text())
     assert doc["schema"] == "chameleon.validation/1" and doc["passed"] is True
     o = doc["overall"]
+    assert o["bearing_error_deg"]["median"] <= 0.035 and o["bearing_error_deg"]["p95"] <= 0.05
+    assert o["stereo_range_error_pct"]["median"] <= 0.1
     assert o["images"] == 8 and o["visible"] >= 6
     assert o["detection_rate"] >= 0.75  # measured 1.0; one image in four may be missed
     assert set(doc["by"]) == {"scene", "zoom", "distance", "occlusion", "realism", "shape"}
@@ -269,3 +272,54 @@ def test_records_are_grouped_by_the_targets_shape(tmp_path):
     for target, shape in [({"shape": "box"}, "box"), ({}, "unknown"), (None, "unknown")]:
         g = _groups(tmp_path, "s", {"scene": "flat", "target": target}, "ideal")
         assert g == {"sample": "s", "scene": "flat", "realism": "ideal", "shape": shape}
+
+
+@pytest.fixture(scope="module")
+def default_sets(tmp_path_factory):
+    """Two sets of `dataset`'s default randomisation (balls, boxes and cylinders of several
+    sizes and shades, occluders, reddish distractors; the realistic rig), 320x240, 100
+    samples each: one to learn a target model from (seed 100), one to validate (seed 5)."""
+    d = tmp_path_factory.mktemp("default")
+    for name, seed in (("train", "100"), ("val", "5")):
+        args = ["dataset", "--resolution", "320x240", "--count", "100", "--seed", seed]
+        assert main([*args, "--workers", "2", "--out", str(d / name)]) == 0
+    return d
+
+
+def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
+    """The packaged model is the scenes' ball; on the default mix a model learned from
+    another seed's set finds more targets and measures them better. Measured here:
+    learned, detection 0.957 (2 false), unoccluded targets' bearing error p95 0.191 deg,
+    balls' pixel error p95 0.8 px (centred on their circle though the model is not round);
+    packaged, detection 0.884, unoccluded p95 0.70 deg (boxes of other shades break up).
+    Bounds ~1.3x the measured figures."""
+    d = default_sets
+    model = d / "model.json"
+    assert (
+        main(
+            ["learn-target", *map(str, (d / "train" / "samples").iterdir())]
+            + ["--views", "0", "--out", str(model)]
+        )
+        == 0
+    )
+    assert "not round" in capsys.readouterr().out
+    assert main(["validate", str(d / "val"), "--model", str(model)]) == 0
+    learned = _no_nan((d / "val" / "validation.json").read_text())
+    assert main(["validate", str(d / "val")]) == 0
+    packaged = _no_nan((d / "val" / "validation.json").read_text())
+    lo, po = learned["overall"], packaged["overall"]
+    assert lo["detection_rate"] >= 0.92 and lo["false_detections"] <= 4
+    assert 0.8 <= po["detection_rate"] <= 0.92 and po["false_detections"] <= 6
+    assert lo["detection_rate"] > po["detection_rate"]
+    assert 0.8 <= lo["bearing_error_deg"]["p95"] <= 1.4  # measured 1.116 (occluded boxes)
+    assert 1.0 <= po["bearing_error_deg"]["p95"] <= 1.7  # measured 1.344
+    assert packaged["by"]["shape"]["sphere"]["pixel_error_px"]["p95"] <= 1.1  # measured 0.8
+    assert packaged["by"]["occlusion"]["unoccluded"]["bearing_error_deg"]["p95"] >= 0.5
+    un = learned["by"]["occlusion"]["unoccluded"]
+    assert un["bearing_error_deg"]["p95"] <= 0.25
+    assert (
+        un["bearing_error_deg"]["p95"]
+        < packaged["by"]["occlusion"]["unoccluded"]["bearing_error_deg"]["p95"]
+    )
+    assert learned["by"]["shape"]["sphere"]["pixel_error_px"]["p95"] <= 1.1
+    assert set(learned["by"]["shape"]) == {"sphere", "box", "cylinder"}
