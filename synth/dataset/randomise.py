@@ -50,10 +50,10 @@ REDRAWS = 1000
 
 
 def target_coloured(albedo, cfg: dict) -> bool:
-    """Is linear RGB `albedo` the target's colour (`target_colour_limits`)?"""
+    """Is linear RGB `albedo` the target's colour (`target_colour_limits`; black is not)?"""
     r, g, b = albedo
     lg, lb = target_colour_limits(cfg)
-    return g <= lg * r and b <= lb * r
+    return r > 0.0 and g <= lg * r and b <= lb * r
 
 
 def _distractor_colours(rng: np.random.Generator, dc: dict) -> tuple[list, list]:
