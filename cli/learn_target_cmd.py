@@ -1,7 +1,8 @@
 """`chameleon learn-target`: learn the perception's target model from rendered examples.
 
 Renders views of the built-in scenes with the target at random places ahead of the robot
-(pyrender, masks from the simulator), or reads capture directories that have masks, and
+(pyrender, masks from the simulator), or reads capture directories that have masks (a
+dataset or recording directory stands for every capture it lists), and
 writes the colour model (schema chameleon.target_model/1) to --out (default
 renders/target_model.json), which `chameleon perceive --model FILE` and
 `perception.pipeline.Perception(model=TargetModel.load(FILE))` load. The packaged model
@@ -43,7 +44,12 @@ def register(sub: argparse._SubParsersAction) -> None:
             "masks: rendered views of --scenes, plus any capture directories given."
         ),
     )
-    p.add_argument("captures", nargs="*", help="capture directories with *_mask.png")
+    p.add_argument(
+        "captures",
+        nargs="*",
+        help="capture directories with *_mask.png, or a dataset or recording directory "
+        "(every capture its recording.json lists)",
+    )
     p.add_argument(
         "--scenes", default="flat,sand", help="scenes to render examples of (default flat,sand)"
     )
@@ -165,6 +171,23 @@ def _round(ex: Examples, from_silhouettes: bool) -> tuple[bool, str]:
     return from_silhouettes, f"{'' if from_silhouettes else 'not '}round (from the silhouettes)"
 
 
+def _capture_dirs(given: list[str]) -> list[str]:
+    """The capture directories to learn from: each given one, or for a dataset or
+    recording directory (one with recording.json) every capture it lists."""
+    out = []
+    for d in given:
+        rec = Path(d) / "recording.json"
+        if not rec.is_file():
+            out.append(d)
+            continue
+        try:
+            names = json.loads(rec.read_text())["captures"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CliError(f"{rec}: cannot read its list of captures ({exc})") from None
+        out += [str(Path(d) / n) for n in names]
+    return out
+
+
 def _check_inputs(args: argparse.Namespace) -> list[str]:
     """The scenes to render, after checking them and --resolution (before any render)."""
     from hw.spec import RigSpec, SpecError
@@ -195,7 +218,7 @@ def run(args: argparse.Namespace) -> int:
     ex = Examples()
     for i, scene in enumerate(scenes):
         rendered_examples(scene, args.seed + i, args.views, args.resolution, into=ex)
-    for d in args.captures:
+    for d in _capture_dirs(args.captures):
         try:
             cap = read_capture(d, with_truth=True)
         except CaptureError as exc:

@@ -103,3 +103,9 @@ def test_learn_target_takes_roundness_from_the_recorded_shapes():
     assert _round(Examples(targets=[("sphere", 0.3), ("sphere", 0.4)]), False)[0] is True
     for silhouettes in (True, False):
         assert _round(Examples(targets=[("box", 0.3), None]), silhouettes)[0] is silhouettes
+
+
+def test_learn_target_names_a_set_whose_list_of_captures_is_unreadable(tmp_path, capsys):
+    (tmp_path / "recording.json").write_text("{not json")
+    assert main(["learn-target", str(tmp_path), "--views", "0"]) == 2
+    assert "recording.json: cannot read its list of captures" in capsys.readouterr().err

@@ -295,14 +295,9 @@ def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
     Bounds ~1.3x the measured figures."""
     d = default_sets
     model = d / "model.json"
-    assert (
-        main(
-            ["learn-target", *map(str, (d / "train" / "samples").iterdir())]
-            + ["--views", "0", "--out", str(model)]
-        )
-        == 0
-    )
-    assert "not round" in capsys.readouterr().out
+    assert main(["learn-target", str(d / "train"), "--views", "0", "--out", str(model)]) == 0
+    assert "learned from 200 images" in capsys.readouterr().out  # the set's 100 captures
+    assert json.loads(model.read_text())["round_target"] is False
     assert main(["validate", str(d / "val"), "--model", str(model)]) == 0
     learned = _no_nan((d / "val" / "validation.json").read_text())
     assert main(["validate", str(d / "val")]) == 0
