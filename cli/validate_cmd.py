@@ -216,6 +216,14 @@ def run(args: argparse.Namespace) -> int:
         f"detection rate {rate}, {o['false_detections']} false detections, {bear}"
     )
     print(f"wrote {d / 'validation.json'} and {d / 'validation.png'}")
+    others = sorted(set(summary["by"]["shape"]) - {"sphere", "unknown"})
+    if args.perception == DEFAULT_PERCEPTION and args.model is None and others:
+        print(
+            f"note: the packaged target model is the scenes' 0.30 m ball, and this set's "
+            f"targets include {'/'.join(others)}: learn a model for them from another set "
+            f"(`chameleon learn-target SET --views 0 --out FILE`) and pass --model FILE",
+            file=sys.stderr,
+        )
     if passed is False:
         why = "no true detections" if p95 is None else f"p95 bearing error {p95:.3f} deg"
         print(f"FAILED: {why} > --max-bearing-error-deg {x:g}", file=sys.stderr)

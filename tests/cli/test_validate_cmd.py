@@ -300,7 +300,9 @@ def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
     assert json.loads(model.read_text())["round_target"] is False
     assert main(["validate", str(d / "val"), "--model", str(model)]) == 0
     learned = _no_nan((d / "val" / "validation.json").read_text())
+    assert "note:" not in capsys.readouterr().err
     assert main(["validate", str(d / "val")]) == 0
+    assert "include box/cylinder: learn a model" in capsys.readouterr().err
     packaged = _no_nan((d / "val" / "validation.json").read_text())
     lo, po = learned["overall"], packaged["overall"]
     assert lo["detection_rate"] >= 0.92 and lo["false_detections"] <= 4
