@@ -74,8 +74,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 class ProjectPerception:
-    """The project's stack (perception.pipeline with the packaged target model), the
-    signature `chameleon validate` calls."""
+    """The project's stack (perception.pipeline with `model`, by default the packaged
+    target model), the signature `chameleon validate` calls."""
 
     def __init__(self, model=None):
         from perception.pipeline import Perception

@@ -182,3 +182,4 @@ def validate_defaults() -> None:
     default = _read(DEFAULT_CONFIG_PATH)
     merged = copy.deepcopy(default)
     _merge(merged, default, default, "", str(DEFAULT_CONFIG_PATH))
+    _check_distractor_colours(merged, str(DEFAULT_CONFIG_PATH))
