@@ -161,7 +161,7 @@ def _groups(d: Path, name: str, cap: dict, default_realism: str) -> dict[str, st
 
 def run(args: argparse.Namespace) -> int:
     from synth.capture_io import CaptureError
-    from synth.dataset.scoring import score_sample, summarise
+    from synth.dataset.scoring import result_problem, score_sample, summarise
 
     d = Path(args.dir)
     if not d.is_dir():
@@ -185,6 +185,14 @@ def run(args: argparse.Namespace) -> int:
         except CaptureError as exc:
             raise CliError(str(exc)) from None
         result = stack(frames)
+        problem = result_problem(result)
+        if problem is not None:
+            raise CliError(
+                f"--perception {args.perception} on {name}: {problem}. A stack returns "
+                f'{{"cameras": {{side: {{"detected", "center_px": [u, v], "bearing_deg": '
+                f'{{"azimuth", "elevation"}}}}}}, "stereo": {{"range_m"}}}} (the README\'s '
+                f"`chameleon validate` section); nothing was written"
+            )
         records += score_sample(cap, result, _groups(d, name, cap, realism))
         if (k + 1) % max(1, len(names) // 10) == 0:
             print(f"  {k + 1}/{len(names)} samples", file=sys.stderr)

@@ -10,7 +10,8 @@ the perception.json layout (`chameleon perceive`):
   and a stack that completes a ball's hidden part puts its centre there), grown by
   `GATE_FRACTION` of the box's size plus `GATE_PX` on every side; any other detection is a
   *false detection*;
-- pixel error: detected centre to the projection of the target's true centre (px);
+- pixel error: detected centre to the projection of the target's true centre (px; each
+  record keeps both, `center_px` and `true_center_px`);
 - bearing error: the angle between the detected and the true bearing directions (deg),
   both from the camera's optical centre in the robot's axes;
 - stereo range error: |range - true range| / true range (%), ranges from the midpoint of
@@ -60,6 +61,38 @@ def stereo_true_range_m(cap: dict) -> float:
     return float(np.linalg.norm(np.array(cap["target"]["position_world_m"]) - 0.5 * (c[0] + c[1])))
 
 
+def _finite(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def result_problem(result: Any) -> str | None:
+    """What is wrong with a stack's output for one sample (None: nothing): the layout
+    `score_sample` reads, with finite numbers where it computes."""
+    if not isinstance(result, dict):
+        return f"returned {type(result).__name__}, not a dict"
+    cams = result.get("cameras", {})
+    if not isinstance(cams, dict):
+        return "its 'cameras' is not a dict of camera name to detection"
+    for side, det in cams.items():
+        if det is None:
+            continue
+        if not isinstance(det, dict):
+            return f"cameras.{side} is {type(det).__name__}, not a dict"
+        if not det.get("detected"):
+            continue
+        c, b = det.get("center_px"), det.get("bearing_deg")
+        if not (isinstance(c, list | tuple) and len(c) == 2 and all(map(_finite, c))):
+            what = f"its center_px {c!r} is not two finite numbers [u, v]"
+            return f"cameras.{side} is detected but {what}"
+        if not (isinstance(b, dict) and _finite(b.get("azimuth")) and _finite(b.get("elevation"))):
+            what = f"its bearing_deg {b!r} lacks a finite azimuth or elevation"
+            return f"cameras.{side} is detected but {what}"
+    st = result.get("stereo")
+    if st is not None and not (isinstance(st, dict) and _finite(st.get("range_m"))):
+        return f"its stereo {st!r} has no finite range_m"
+    return None
+
+
 def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[str, Any]]:
     """Per-image records of one sample: `cap` its capture.json, `result` the stack's
     output ({"cameras": {side: {...}}, "stereo": {...} or absent}), `groups` the sample's
@@ -79,6 +112,8 @@ def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[s
             "detected": detected,
             "true_detection": False,
             "false_detection": False,
+            "center_px": None,  # the stack's, where it detected
+            "true_center_px": t.get("center_px"),  # the projected true centre
             "pixel_error_px": None,
             "bearing_error_deg": None,
             **groups,
@@ -88,6 +123,7 @@ def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[s
         rec["occlusion"] = _bin(rec["visible_fraction"], OCCLUSION_BINS)
         if detected:
             u, v = det["center_px"]
+            rec["center_px"] = [float(u), float(v)]
             ok = False
             if rec["visible"] and t["bbox_px"] is not None:
                 x0, y0, x1, y1 = t["bbox_px"]

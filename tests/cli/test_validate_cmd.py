@@ -65,6 +65,24 @@ def corner(frames):
     return {"cameras": {s: dict(at) for s in frames}}
 
 
+def nan_centre(frames):
+    at = {"detected": True, "center_px": [float("nan"), 1.0]}
+    at["bearing_deg"] = {"azimuth": 0.0, "elevation": 0.0}
+    return {"cameras": {s: dict(at) for s in frames}}
+
+
+def no_bearing(frames):
+    return {"cameras": {s: {"detected": True, "center_px": [1.0, 2.0]} for s in frames}}
+
+
+def nothing(frames):
+    return None
+
+
+def bad_stereo(frames):
+    return {"cameras": {s: {"detected": False} for s in frames}, "stereo": {"range_m": "far"}}
+
+
 class Spy:
     def __init__(self):
         self.frames = []
@@ -320,3 +338,25 @@ def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
     )
     assert learned["by"]["shape"]["sphere"]["pixel_error_px"]["p95"] <= 1.1
     assert set(learned["by"]["shape"]) == {"sphere", "box", "cylinder"}
+
+
+@pytest.mark.parametrize(
+    "stack, words",
+    [
+        ("nan_centre", "cameras.left is detected but its center_px [nan, 1.0] is not two finite"),
+        ("no_bearing", "its bearing_deg None lacks a finite azimuth or elevation"),
+        ("nothing", "returned NoneType, not a dict"),
+        ("bad_stereo", "its stereo {'range_m': 'far'} has no finite range_m"),
+    ],
+)
+def test_a_stacks_malformed_output_is_named_and_nothing_is_written(
+    fixed_set, stacks, tmp_path, capsys, stack, words
+):
+    d = tmp_path / "set"
+    shutil.copytree(fixed_set, d)
+    before = (d / "validation.json").read_bytes() if (d / "validation.json").exists() else None
+    assert main(["validate", str(d), "--perception", f"val_stacks:{stack}"]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "on samples/000000" in err and "nothing was written" in err
+    after = (d / "validation.json").read_bytes() if (d / "validation.json").exists() else None
+    assert after == before

@@ -27,6 +27,7 @@ def test_a_mostly_hidden_targets_true_centre_counts_as_on_it():
     for (u, v), true in [((-38.0, 21.0), True), ((10.0, 20.0), True), ((-60.0, 20.0), False)]:
         (rec,) = score_sample(cap, _det(u, v), {})
         assert rec["true_detection"] is true and rec["false_detection"] is not true
+        assert rec["center_px"] == [u, v] and rec["true_center_px"] == [-40.0, 20.0]
         if true:
             assert abs(rec["pixel_error_px"] - ((u + 40.0) ** 2 + (v - 20.0) ** 2) ** 0.5) < 1e-9
     # the box around both is 61 x 21 px, grown by 18.25 px on x and 8.25 px on y
