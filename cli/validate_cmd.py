@@ -65,6 +65,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "instead of the packaged one (the scenes' red ball)",
     )
     p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes that run the stack side by side, each instantiating it once "
+        "(validation.json is the same whatever their number)",
+    )
+    p.add_argument(
         "--max-bearing-error-deg",
         type=float,
         default=None,
@@ -110,21 +117,61 @@ def load_stack(text: str):
     return obj
 
 
-def _stack(args: argparse.Namespace):
+def _stack(perception: str, model: str | None):
     """The stack to score: --perception's callable, or the project's with --model."""
-    if args.model is None:
-        return load_stack(args.perception)
-    if args.perception != DEFAULT_PERCEPTION:
+    if model is None:
+        return load_stack(perception)
+    if perception != DEFAULT_PERCEPTION:
         raise CliError(
-            f"--model sets the project's stack's target model; --perception {args.perception} "
+            f"--model sets the project's stack's target model; --perception {perception} "
             f"loads its own: give one of them"
         )
     from perception.target_model import TargetModel
 
     try:
-        return ProjectPerception(TargetModel.load(args.model))
+        return ProjectPerception(TargetModel.load(model))
     except ValueError as exc:
         raise CliError(f"--model: {exc}") from None
+
+
+class _Scorer:
+    """Runs the stack on one sample and scores it against the truth (one per process)."""
+
+    def __init__(self, d: str, perception: str, model: str | None, realism: str):
+        self.d, self.perception, self.realism = Path(d), perception, realism
+        self.stack = _stack(perception, model)
+
+    def __call__(self, name: str) -> tuple[list | None, str | None]:
+        """(the sample's records, None), or (None, what is wrong)."""
+        from synth.capture_io import CaptureError
+        from synth.dataset.scoring import result_problem, score_sample
+
+        try:
+            frames, cap = reported_frames(self.d / name)
+        except CaptureError as exc:
+            return None, str(exc)
+        result = self.stack(frames)
+        problem = result_problem(result)
+        if problem is not None:
+            return None, (
+                f"--perception {self.perception} on {name}: {problem}. A stack returns "
+                f'{{"cameras": {{side: {{"detected", "center_px": [u, v], "bearing_deg": '
+                f'{{"azimuth", "elevation"}}}}}}, "stereo": {{"range_m"}}}} (the README\'s '
+                f"`chameleon validate` section); nothing was written"
+            )
+        return score_sample(cap, result, _groups(self.d, name, cap, self.realism)), None
+
+
+_WORKER_SCORER: _Scorer | None = None
+
+
+def _init_worker(*scorer_args) -> None:
+    global _WORKER_SCORER
+    _WORKER_SCORER = _Scorer(*scorer_args)
+
+
+def _score_in_worker(name: str) -> tuple[list | None, str | None]:
+    return _WORKER_SCORER(name)
 
 
 def reported_frames(cap_dir: Path) -> tuple[dict, dict]:
@@ -160,8 +207,10 @@ def _groups(d: Path, name: str, cap: dict, default_realism: str) -> dict[str, st
 
 
 def run(args: argparse.Namespace) -> int:
-    from synth.capture_io import CaptureError
-    from synth.dataset.scoring import result_problem, score_sample, summarise
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from synth.dataset.scoring import summarise
 
     d = Path(args.dir)
     if not d.is_dir():
@@ -170,32 +219,40 @@ def run(args: argparse.Namespace) -> int:
     x = args.max_bearing_error_deg
     if x is not None and not (math.isfinite(x) and x > 0):
         raise CliError(f"--max-bearing-error-deg must be a positive number, got {x}")
+    if not 1 <= args.workers <= 256:
+        raise CliError(f"--workers must be at least 1 and at most 256, got {args.workers}")
     names = _captures(d)
     if not names:
         raise CliError(f"{d}/recording.json lists no captures")
-    stack = _stack(args)
     man = d / "manifest.json"
     realism = (
         json.loads(man.read_text())["job"].get("realism", "unknown") if man.is_file() else "unknown"
     )
+    scorer_args = (str(d), args.perception, args.model, realism)
+    scorer = _Scorer(*scorer_args)  # here too, so that a stack that cannot load says so
+    pool = None
+    if args.workers == 1:
+        results = map(scorer, names)
+    else:  # spawn: a forked child would share the parent's OpenCV and BLAS threads
+        pool = ProcessPoolExecutor(
+            args.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_worker,
+            initargs=scorer_args,
+        )
+        chunk = max(1, min(16, len(names) // (4 * args.workers)))
+        results = pool.map(_score_in_worker, names, chunksize=chunk)
     records = []
-    for k, name in enumerate(names):
-        try:
-            frames, cap = reported_frames(d / name)
-        except CaptureError as exc:
-            raise CliError(str(exc)) from None
-        result = stack(frames)
-        problem = result_problem(result)
-        if problem is not None:
-            raise CliError(
-                f"--perception {args.perception} on {name}: {problem}. A stack returns "
-                f'{{"cameras": {{side: {{"detected", "center_px": [u, v], "bearing_deg": '
-                f'{{"azimuth", "elevation"}}}}}}, "stereo": {{"range_m"}}}} (the README\'s '
-                f"`chameleon validate` section); nothing was written"
-            )
-        records += score_sample(cap, result, _groups(d, name, cap, realism))
-        if (k + 1) % max(1, len(names) // 10) == 0:
-            print(f"  {k + 1}/{len(names)} samples", file=sys.stderr)
+    try:
+        for k, (recs, problem) in enumerate(results):
+            if problem is not None:
+                raise CliError(problem)
+            records += recs
+            if (k + 1) % max(1, len(names) // 10) == 0:
+                print(f"  {k + 1}/{len(names)} samples", file=sys.stderr)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
     summary = summarise(records)
     o = summary["overall"]
     p95 = o["bearing_error_deg"]["p95"]

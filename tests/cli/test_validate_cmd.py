@@ -360,3 +360,21 @@ def test_a_stacks_malformed_output_is_named_and_nothing_is_written(
     assert words in err and "on samples/000000" in err and "nothing was written" in err
     after = (d / "validation.json").read_bytes() if (d / "validation.json").exists() else None
     assert after == before
+
+
+def test_workers_give_the_serial_validation(fixed_set, stacks, tmp_path, capsys):
+    """--workers 2 runs the stack in two processes (each loads it by name) and writes the
+    same validation.json byte for byte; a malformed output there stops the run too."""
+    assert main(["validate", str(fixed_set)]) == 0
+    serial = (fixed_set / "validation.json").read_bytes()
+    d = tmp_path / "set"
+    shutil.copytree(fixed_set, d)
+    (d / "validation.json").unlink()
+    assert main(["validate", str(d), "--workers", "2"]) == 0
+    assert (d / "validation.json").read_bytes() == serial
+    (d / "validation.json").unlink()
+    assert main(["validate", str(d), "--workers", "2", "--perception", "val_stacks:nothing"]) == 2
+    assert "returned NoneType, not a dict" in capsys.readouterr().err
+    assert not (d / "validation.json").exists()
+    assert main(["validate", str(d), "--workers", "0"]) == 2
+    assert "--workers must be at least 1" in capsys.readouterr().err
