@@ -159,7 +159,23 @@ class _Scorer:
                 f'{{"azimuth", "elevation"}}}}}}, "stereo": {{"range_m"}}}} (the README\'s '
                 f"`chameleon validate` section); nothing was written"
             )
-        return score_sample(cap, result, _groups(self.d, name, cap, self.realism)), None
+        centres = {side: _visible_centre(self.d / name, c) for side, c in cap["cameras"].items()}
+        groups = _groups(self.d, name, cap, self.realism)
+        return score_sample(cap, result, groups, centres), None
+
+
+def _visible_centre(cap_dir: Path, cam: dict) -> tuple[float, float] | None:
+    """Centre (px) of the target's visible pixels in a camera's truth mask (None: no mask
+    file, or the target unseen)."""
+    import cv2
+
+    from synth.dataset.scoring import mask_centroid
+
+    name = cam.get("mask")
+    if not isinstance(name, str) or not (cap_dir / name).is_file():
+        return None
+    m = cv2.imread(str(cap_dir / name), cv2.IMREAD_UNCHANGED)
+    return None if m is None else mask_centroid(m > 0)
 
 
 _WORKER_SCORER: _Scorer | None = None

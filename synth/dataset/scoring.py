@@ -12,6 +12,10 @@ the perception.json layout (`chameleon perceive`):
   *false detection*;
 - pixel error: detected centre to the projection of the target's true centre (px; each
   record keeps both, `center_px` and `true_center_px`);
+- visible pixel error: detected centre to the centre of the target's visible pixels (its
+  truth mask; px). Where part of the target is hidden the two differ: a stack that
+  completes a hidden ball scores on the first, one that reports what it sees on the
+  second, and neither error alone says which it does;
 - bearing error: the angle between the detected and the true bearing directions (deg),
   both from the camera's optical centre in the robot's axes;
 - stereo range error: |range - true range| / true range (%), ranges from the midpoint of
@@ -93,10 +97,25 @@ def result_problem(result: Any) -> str | None:
     return None
 
 
-def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[str, Any]]:
+def mask_centroid(mask: np.ndarray) -> tuple[float, float] | None:
+    """(u, v) px of the centre of a boolean HxW mask's pixels (None: empty)."""
+    ys, xs = np.nonzero(mask)
+    if xs.size == 0:
+        return None
+    return float(xs.mean()), float(ys.mean())
+
+
+def score_sample(
+    cap: dict,
+    result: dict,
+    groups: dict[str, str],
+    visible_centres: dict[str, tuple[float, float] | None] | None = None,
+) -> list[dict[str, Any]]:
     """Per-image records of one sample: `cap` its capture.json, `result` the stack's
     output ({"cameras": {side: {...}}, "stereo": {...} or absent}), `groups` the sample's
-    scene, realism source and target shape."""
+    scene, realism source and target shape, `visible_centres` each camera's centre of the
+    target's visible pixels (`mask_centroid` of its truth mask; absent: not scored)."""
+    visible_centres = visible_centres or {}
     records = []
     true_dets = {}
     for side, c in cap["cameras"].items():
@@ -115,9 +134,14 @@ def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[s
             "center_px": None,  # the stack's, where it detected
             "true_center_px": t.get("center_px"),  # the projected true centre
             "pixel_error_px": None,
+            "visible_center_px": None,  # the centre of the target's visible pixels
+            "visible_pixel_error_px": None,
             "bearing_error_deg": None,
             **groups,
         }
+        vc = visible_centres.get(side)
+        if vc is not None:
+            rec["visible_center_px"] = [float(vc[0]), float(vc[1])]
         rec["zoom"] = _bin(rec["focal_mm"], ZOOM_BINS)
         rec["distance"] = _bin(rec["range_m"], DISTANCE_BINS)
         rec["occlusion"] = _bin(rec["visible_fraction"], OCCLUSION_BINS)
@@ -139,6 +163,8 @@ def score_sample(cap: dict, result: dict, groups: dict[str, str]) -> list[dict[s
                 if t["center_px"] is not None:
                     cu, cv = t["center_px"]
                     rec["pixel_error_px"] = float(math.hypot(u - cu, v - cv))
+                if vc is not None:
+                    rec["visible_pixel_error_px"] = float(math.hypot(u - vc[0], v - vc[1]))
                 b, tb = det["bearing_deg"], t["bearing_deg"]
                 rec["bearing_error_deg"] = _angle_deg(
                     b["azimuth"], b["elevation"], tb["azimuth"], tb["elevation"]
@@ -178,6 +204,9 @@ def _summary(records: list[dict]) -> dict[str, Any]:
         ),
         "pixel_error_px": _stats(
             [r["pixel_error_px"] for r in true if r["pixel_error_px"] is not None]
+        ),
+        "visible_pixel_error_px": _stats(
+            [r["visible_pixel_error_px"] for r in true if r["visible_pixel_error_px"] is not None]
         ),
         "bearing_error_deg": _stats([r["bearing_error_deg"] for r in true]),
         "stereo_range_error_pct": _stats(stereo),

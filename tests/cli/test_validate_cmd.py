@@ -196,6 +196,8 @@ def test_an_oracle_scores_near_zero_and_sees_no_truth(fixed_set, stacks):
     # projected centre: measured max 0.11 px and 0.013 deg here; ~4x margins
     assert o["pixel_error_px"]["max"] < 0.5
     assert o["bearing_error_deg"]["max"] < 0.05
+    # it detects at the visible pixels' centre, which the scorer reads from the same masks
+    assert o["visible_pixel_error_px"]["n"] == 8 and o["visible_pixel_error_px"]["max"] < 1e-9
     from dataclasses import fields
 
     from hw.interface import Frame
@@ -337,6 +339,11 @@ def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
         < packaged["by"]["occlusion"]["unoccluded"]["bearing_error_deg"]["p95"]
     )
     assert learned["by"]["shape"]["sphere"]["pixel_error_px"]["p95"] <= 1.1
+    # what it sees of a box or a cylinder it centres within a pixel or two (measured p95
+    # 1.35 and 1.07 px); against the whole target's centre they are off by 40 and 22 px
+    for shape in ("box", "cylinder"):
+        g = learned["by"]["shape"][shape]
+        assert g["visible_pixel_error_px"]["p95"] <= 1.8 < 10 < g["pixel_error_px"]["p95"]
     assert set(learned["by"]["shape"]) == {"sphere", "box", "cylinder"}
 
 

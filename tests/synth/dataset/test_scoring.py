@@ -1,6 +1,9 @@
 """Scoring detections against a set's truth: which detections count as true."""
 
-from synth.dataset.scoring import score_sample
+import cv2
+import numpy as np
+
+from synth.dataset.scoring import mask_centroid, score_sample
 
 
 def _cap(bbox, center):
@@ -35,3 +38,26 @@ def test_a_mostly_hidden_targets_true_centre_counts_as_on_it():
     assert rec["true_detection"]  # 17 px left of the true centre
     (rec,) = score_sample(cap, _det(10.0, 50.0), {})
     assert not rec["true_detection"]  # 20 px below the visible part
+
+
+def test_the_visible_centre_against_opencvs_moments():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        m = np.zeros((40, 60), np.uint8)
+        for _ in range(3):
+            x, y = rng.integers(0, 60), rng.integers(0, 40)
+            cv2.circle(m, (int(x), int(y)), int(rng.integers(2, 12)), 1, -1)
+        mo = cv2.moments(m, binaryImage=True)
+        u, v = mask_centroid(m > 0)
+        assert abs(u - mo["m10"] / mo["m00"]) < 1e-9 and abs(v - mo["m01"] / mo["m00"]) < 1e-9
+    assert mask_centroid(np.zeros((4, 4), bool)) is None
+
+
+def test_a_detection_is_scored_against_the_visible_part_too():
+    cap = _cap([0, 10, 20, 30], [-40.0, 20.0])
+    (rec,) = score_sample(cap, _det(10.0, 20.0), {}, {"left": (7.0, 16.0)})
+    assert rec["visible_center_px"] == [7.0, 16.0]
+    assert abs(rec["visible_pixel_error_px"] - 5.0) < 1e-12  # a 3-4-5 triangle
+    assert abs(rec["pixel_error_px"] - 50.0) < 1e-12
+    (rec,) = score_sample(cap, _det(10.0, 20.0), {})  # no mask: not scored
+    assert rec["visible_pixel_error_px"] is None
