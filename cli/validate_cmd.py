@@ -296,6 +296,8 @@ def run(args: argparse.Namespace) -> int:
         f"{len(names)} samples, {o['images']} images ({o['visible']} with the target visible): "
         f"detection rate {rate}, {o['false_detections']} false detections, {bear}"
     )
+    for key in ("shape", "occlusion"):
+        print(f"  by {key}: " + "; ".join(_brief(g, v) for g, v in summary["by"][key].items()))
     print(f"wrote {d / 'validation.json'} and {d / 'validation.png'}")
     others = sorted(set(summary["by"]["shape"]) - {"sphere", "unknown"})
     if args.perception == DEFAULT_PERCEPTION and args.model is None and others:
@@ -310,6 +312,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"FAILED: {why} > --max-bearing-error-deg {x:g}", file=sys.stderr)
         return 1
     return 0
+
+
+def _brief(group: str, g: dict) -> str:
+    """One group's figures in a few words: true detections of visible images, bearing
+    error p95."""
+    true = round(g["detection_rate"] * g["visible"]) if g["detection_rate"] is not None else 0
+    b = g["bearing_error_deg"]["p95"]
+    return f"{group} {true}/{g['visible']} detected" + (
+        "" if b is None else f", bearing p95 {b:.2f} deg"
+    )
 
 
 def _plot(path: Path, summary: dict, records: list[dict]) -> None:

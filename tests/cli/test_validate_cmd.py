@@ -153,7 +153,7 @@ def _no_nan(text: str) -> dict:
     return json.loads(text, parse_constant=refuse)
 
 
-def test_the_project_stack_passes_the_fixed_set(fixed_set):
+def test_the_project_stack_passes_the_fixed_set(fixed_set, capsys):
     # the gate: measured median 0.026, p95 0.039 deg (max 0.040) on this set (4 samples, 8
     # images, all detected), stereo range error median 0.04 %; 0.1 deg is 2.5x the p95, and
     # a bearing off by a pixel at 6 mm (0.12 deg) fails
@@ -168,6 +168,11 @@ def test_the_project_stack_passes_the_fixed_set(fixed_set):
     assert set(doc["by"]) == {"scene", "zoom", "distance", "occlusion", "realism", "shape"}
     assert set(doc["by"]["scene"]) == {"flat", "sand"} and set(doc["by"]["realism"]) == {"ideal"}
     assert set(doc["by"]["shape"]) == {"sphere"} and doc["model"] is None
+    out = capsys.readouterr().out
+    g = doc["by"]["shape"]["sphere"]
+    seen = f"{round(g['detection_rate'] * g['visible'])}/{g['visible']} detected"
+    assert f"by shape: sphere {seen}, bearing p95 {g['bearing_error_deg']['p95']:.2f} deg" in out
+    assert f"by occlusion: unoccluded {seen}" in out  # the fixed set hides nothing
     assert len(doc["images"]) == 8
     assert (fixed_set / "validation.png").read_bytes()[:4] == b"\x89PNG"
 
