@@ -56,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--perception",
         default=DEFAULT_PERCEPTION,
-        help="MODULE:CALLABLE of the stack (see the module docstring for its signature)",
+        help="MODULE:CALLABLE of the stack (its signature: the README's `chameleon validate` "
+        "section, or cli/validate_cmd.py's docstring)",
     )
     p.add_argument(
         "--model",
