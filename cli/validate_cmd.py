@@ -257,7 +257,7 @@ def run(args: argparse.Namespace) -> int:
             initializer=_init_worker,
             initargs=scorer_args,
         )
-        chunk = max(1, min(16, len(names) // (4 * args.workers)))
+        chunk = max(1, min(4, len(names) // (4 * args.workers)))
         results = pool.map(_score_in_worker, names, chunksize=chunk)
     records = []
     try:
