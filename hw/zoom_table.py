@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from hw.atomic_io import write_text_atomic
+from hw.numbers import is_finite_number
 from hw.optics import Intrinsics
 from hw.spec import SIDES
 
@@ -96,10 +97,6 @@ def _num(v: float) -> str:
     return repr(v)
 
 
-def _finite(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
 class ZoomTable:
     """Entries sorted by focal_mm (distinct), all of one image size."""
 
@@ -143,21 +140,21 @@ class ZoomTable:
                 if not isinstance(t[k], int) or isinstance(t[k], bool) or t[k] <= 0:
                     raise ZoomTableError(f"{at}.{k}: must be a positive integer (px), got {t[k]!r}")
             for k in ("focal_mm", "fx", "fy"):
-                if not _finite(t[k]) or t[k] <= 0:
+                if not is_finite_number(t[k]) or t[k] <= 0:
                     raise ZoomTableError(f"{at}.{k}: must be a finite number > 0, got {t[k]!r}")
             for k, n in (("cx", t["width"]), ("cy", t["height"])):
-                if not _finite(t[k]) or not -0.5 <= t[k] <= n - 0.5:
+                if not is_finite_number(t[k]) or not -0.5 <= t[k] <= n - 0.5:
                     raise ZoomTableError(
                         f"{at}.{k}: must be a pixel coordinate inside the {n}-px image "
                         f"(-0.5 .. {n - 0.5}), got {t[k]!r}"
                     )
             d = t["dist"]
-            if not isinstance(d, list) or len(d) not in (4, 5) or not all(_finite(v) for v in d):
+            if not isinstance(d, list) or len(d) not in (4, 5) or not all(map(is_finite_number, d)):
                 raise ZoomTableError(
                     f"{at}.dist: must be [k1, k2, p1, p2, k3] (4 or 5 finite numbers), got {d!r}"
                 )
             for k in ("rms_px", "max_radius"):
-                if k in t and (not _finite(t[k]) or t[k] < 0):
+                if k in t and (not is_finite_number(t[k]) or t[k] < 0):
                     raise ZoomTableError(f"{at}.{k}: must be a finite number >= 0, got {t[k]!r}")
             if "views" in t and (not isinstance(t["views"], int) or isinstance(t["views"], bool)):
                 raise ZoomTableError(f"{at}.views: must be an integer, got {t['views']!r}")

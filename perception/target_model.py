@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from hw.atomic_io import write_json_atomic
+from hw.numbers import is_finite_number
 from perception.colour_bins import hue_saturation_bins
 
 SCHEMA = "chameleon.target_model/1"
@@ -200,8 +201,7 @@ def _optional_number(d: dict, key: str, p: Path, positive: bool = False) -> floa
     v = d.get(key)
     if v is None:
         return None
-    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-    if not ok or (positive and v <= 0):
+    if not is_finite_number(v) or (positive and v <= 0):
         want = "a positive number" if positive else "a finite number"
         raise ValueError(f"{p}: {key} must be {want} or null, got {v!r}; learn the model again")
     return float(v)

@@ -16,6 +16,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from hw.numbers import is_finite_number
+
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent / "default_config.toml"
 SHAPES = ("sphere", "box", "cylinder")
 
@@ -137,10 +139,6 @@ def _merge(out: dict, default: dict, user: dict, prefix: str, file: str) -> None
             out[key] = _check(name, d, value, file)
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def _check(name: str, default: Any, value: Any, file: str) -> Any:
     """`value` for key `name`, checked against the kind of its default."""
 
@@ -163,15 +161,15 @@ def _check(name: str, default: Any, value: Any, file: str) -> Any:
         return list(value)
     if isinstance(default, list):
         lo, hi = LIMITS[name]
-        if not (isinstance(value, list) and len(value) == 2 and all(map(_is_number, value))):
+        if not (isinstance(value, list) and len(value) == 2 and all(map(is_finite_number, value))):
             raise bad("must be a range [min, max] of two numbers")
         if name in INTEGER_RANGES and not all(isinstance(v, int) for v in value):
             raise bad("must be a range [min, max] of two integers")
         if not (lo <= value[0] <= value[1] <= hi):
             raise bad(f"must have {lo:g} <= min <= max <= {hi:g}")
         return list(value)
-    if _is_number(default):  # a fraction
-        if not _is_number(value) or not 0.0 <= value <= 1.0:
+    if is_finite_number(default):  # a fraction
+        if not is_finite_number(value) or not 0.0 <= value <= 1.0:
             raise bad("must be a fraction in [0, 1]")
         return float(value)
     raise AssertionError(f"no kind for default of {name}")  # the shipped file is wrong

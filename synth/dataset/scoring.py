@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from hw.kinematics import direction_of_bearing
+from hw.numbers import is_finite_number
 
 GATE_FRACTION = 0.25
 GATE_PX = 3.0
@@ -65,10 +66,6 @@ def stereo_true_range_m(cap: dict) -> float:
     return float(np.linalg.norm(np.array(cap["target"]["position_world_m"]) - 0.5 * (c[0] + c[1])))
 
 
-def _finite(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def result_problem(result: Any) -> str | None:
     """What is wrong with a stack's output for one sample (None: nothing): the layout
     `score_sample` reads, with finite numbers where it computes."""
@@ -85,14 +82,15 @@ def result_problem(result: Any) -> str | None:
         if not det.get("detected"):
             continue
         c, b = det.get("center_px"), det.get("bearing_deg")
-        if not (isinstance(c, list | tuple) and len(c) == 2 and all(map(_finite, c))):
+        if not (isinstance(c, list | tuple) and len(c) == 2 and all(map(is_finite_number, c))):
             what = f"its center_px {c!r} is not two finite numbers [u, v]"
             return f"cameras.{side} is detected but {what}"
-        if not (isinstance(b, dict) and _finite(b.get("azimuth")) and _finite(b.get("elevation"))):
+        angles = (b.get("azimuth"), b.get("elevation")) if isinstance(b, dict) else (None,)
+        if not all(map(is_finite_number, angles)):
             what = f"its bearing_deg {b!r} lacks a finite azimuth or elevation"
             return f"cameras.{side} is detected but {what}"
     st = result.get("stereo")
-    if st is not None and not (isinstance(st, dict) and _finite(st.get("range_m"))):
+    if st is not None and not (isinstance(st, dict) and is_finite_number(st.get("range_m"))):
         return f"its stereo {st!r} has no finite range_m"
     return None
 
