@@ -168,15 +168,16 @@ class _Scorer:
 def _visible_centre(cap_dir: Path, cam: dict) -> tuple[float, float] | None:
     """Centre (px) of the target's visible pixels in a camera's truth mask (None: no mask
     file, or the target unseen)."""
-    import cv2
-
+    from synth.capture_io import CaptureError, read_mask
     from synth.dataset.scoring import mask_centroid
 
     name = cam.get("mask")
     if not isinstance(name, str) or not (cap_dir / name).is_file():
         return None
-    m = cv2.imread(str(cap_dir / name), cv2.IMREAD_UNCHANGED)
-    return None if m is None else mask_centroid(m > 0)
+    try:
+        return mask_centroid(read_mask(cap_dir, cam))
+    except CaptureError:  # there but unreadable: not scored, as before
+        return None
 
 
 _WORKER_SCORER: _Scorer | None = None

@@ -320,6 +320,12 @@ def _read_png(path: Path, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
     return img
 
 
+def read_mask(cap_dir: str | Path, cam: dict[str, Any]) -> np.ndarray | None:
+    """The target mask (HxW bool) of the camera whose capture.json entry is `cam`, in the
+    capture directory `cap_dir`; None where the entry names no mask."""
+    return _read_png(Path(cap_dir) / cam["mask"]) > 0 if "mask" in cam else None
+
+
 def _intrinsics_from(
     c: dict[str, Any], width: int, height: int, focal_mm: float, key: str
 ) -> Intrinsics:
@@ -389,7 +395,7 @@ def read_capture(cap_dir: str | Path, with_truth: bool = True) -> Capture:
                 )
             T_robot_cam_true = _matrix(c["T_robot_cam"], 4, f"{key}.T_robot_cam")
             if with_truth and "target" in c:
-                mask = _read_png(d / c["mask"]) > 0 if "mask" in c else None
+                mask = read_mask(d, c)
                 depth = png16_to_depth(_read_png(d / c["depth"])) if "depth" in c else None
                 truths[side] = FrameTruth(
                     T_world_robot=_matrix(doc["robot"]["T_world_robot"], 4, "robot.T_world_robot"),
