@@ -435,8 +435,7 @@ def _target_window(backend: Backend, view: RenderView, src2: Intrinsics):
     if c[2] - r <= 1e-3:
         return None
     corners = c + r * np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    u = src2.fx * corners[:, 0] / corners[:, 2] + src2.cx
-    v = src2.fy * corners[:, 1] / corners[:, 2] + src2.cy
+    u, v = src2.project(corners).T  # every corner lies in front of the camera
     x0 = max(int(math.floor(u.min())) - _WINDOW_PAD_PX, 0)
     y0 = max(int(math.floor(v.min())) - _WINDOW_PAD_PX, 0)
     x1 = min(int(math.ceil(u.max())) + _WINDOW_PAD_PX + 1, src2.width)
