@@ -363,13 +363,12 @@ def _smooth_noise(rng: np.random.Generator, shape: tuple[int, int], scale_cells:
 
 
 def _terrain_mesh(hf: Heightfield, t: TerrainDef, seed: int) -> MeshPart:
+    """The terrain's mesh: the grid of `t` (cached across seeds) at the heights of `hf`,
+    the heightfield `terrain_heightfield(t, seed)` made."""
     ny, nx = hf.heights.shape
-    grid = _terrain_grid(t.centre_m, t.size_m, t.cell_m, t.border_fade_m)
-    if (grid[0], grid[1], grid[4].shape, t.cell_m) == (hf.x0, hf.y0, (ny, nx), hf.dx):
-        V, F = grid[7].copy(), grid[8]  # the grid of `t` (the heightfield it made)
-        V[:, 2] = hf.heights.ravel()
-    else:
-        V, F = _grid_mesh(hf)
+    *_, V, F = _terrain_grid(t.centre_m, t.size_m, t.cell_m, t.border_fade_m)
+    V = V.copy()
+    V[:, 2] = hf.heights.ravel()
     gy, gx = np.gradient(hf.heights, hf.dy, hf.dx)
     N = np.stack([-gx.ravel(), -gy.ravel(), np.ones(nx * ny)], axis=1)
     N /= np.linalg.norm(N, axis=1, keepdims=True)
@@ -377,20 +376,6 @@ def _terrain_mesh(hf: Heightfield, t: TerrainDef, seed: int) -> MeshPart:
     var = 1 + t.albedo_variation * _smooth_noise(rng, (ny, nx), 2.0).ravel()
     albedo = np.clip(np.asarray(t.albedo)[None, :] * var[:, None], 0, 1)
     return MeshPart("terrain", V, F, N, albedo, "ground")
-
-
-def _grid_mesh(hf: Heightfield) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (m, world) and faces (CCW from above) of any heightfield's grid."""
-    ny, nx = hf.heights.shape
-    xs = hf.x0 + np.arange(nx) * hf.dx
-    ys = hf.y0 + np.arange(ny) * hf.dy
-    X, Y = np.meshgrid(xs, ys)
-    V = np.stack([X.ravel(), Y.ravel(), hf.heights.ravel()], axis=1)
-    idx = np.arange(nx * ny).reshape(ny, nx)
-    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
-    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
-    F = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
-    return V, F.astype(np.int64)
 
 
 def _skirt_mesh(hf: Heightfield, t: TerrainDef) -> MeshPart:
@@ -608,16 +593,6 @@ def _ground_positions(hf: Heightfield, objs) -> list[tuple[float, float, float]]
     return out
 
 
-@functools.lru_cache(maxsize=4)
-def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices and faces of trimesh's unit icosphere, made once (read-only): a dataset
-    builds a scene per variant, each with a dozen rocks."""
-    m = _trimesh().creation.icosphere(subdivisions=subdivisions, radius=1.0)
-    v, f = np.array(m.vertices, float), np.array(m.faces, np.int64)
-    v.flags.writeable = f.flags.writeable = False
-    return v, f
-
-
 def _rocks(hf: Heightfield, r: RocksDef, keep_clear: list[np.ndarray], seed: int):
     """Rock placements, each an icosphere with a seeded bump, stretch and yaw: a list of
     (name, vertices (m, part frame), faces, albedo, centre (m, world)) and their bounding
@@ -626,7 +601,7 @@ def _rocks(hf: Heightfield, r: RocksDef, keep_clear: list[np.ndarray], seed: int
     rocks, spheres = [], []
     clear = np.array([np.asarray(c, float)[:2] for c in keep_clear]).reshape(-1, 2)
     tries = 0
-    v, faces = _unit_icosphere(2)
+    v, faces = _icosphere(2, 1.0)  # trimesh's unit icosphere, bit for bit
     while len(rocks) < r.count and tries < 100 * max(r.count, 1):
         tries += 1
         x = rng.uniform(*r.region_m[0])

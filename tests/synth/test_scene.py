@@ -141,9 +141,19 @@ def test_compiled_normals_match_trimesh(sand_scene, flat_scene):
             )
 
 
-def test_terrain_grid_reused_across_seeds():
-    from synth.scene import _grid_mesh
+def _grid_mesh(hf):
+    """Vertices and faces (CCW from above) of a heightfield's grid, built from it alone:
+    the reference for the compiled terrain's cached grid."""
+    ny, nx = hf.heights.shape
+    X, Y = np.meshgrid(hf.x0 + np.arange(nx) * hf.dx, hf.y0 + np.arange(ny) * hf.dy)
+    V = np.stack([X.ravel(), Y.ravel(), hf.heights.ravel()], axis=1)
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel()
+    c, d = idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    return V, np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
 
+
+def test_terrain_grid_reused_across_seeds():
     sand = load_scene("sand")
     for seed in (0, 3):
         c = compile_scene(sand, seed)
