@@ -22,10 +22,8 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,17 +31,13 @@ CODE = "import sys; from cli.main import main; sys.exit(main(sys.argv[1:]))"
 
 
 def _chameleon(*args: str) -> float:
-    """Wall seconds of one `chameleon` command in a fresh process (its output dropped)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    t0 = time.perf_counter()
-    subprocess.run(
-        [sys.executable, "-c", CODE, *args],
-        env=env,
-        check=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    """Wall seconds of one `chameleon` command in a fresh process (bench_dataset's timer)."""
+    from bench_dataset import _run_timed
+
+    wall, _ = _run_timed(
+        [sys.executable, "-c", CODE, *args], {**os.environ, "PYTHONPATH": str(ROOT)}
     )
-    return time.perf_counter() - t0
+    return wall
 
 
 def main() -> None:
