@@ -57,9 +57,10 @@ from perception.tracker import ColourParticleFilter, TrackerConfig, TrackState
 HC_MAX_WIDTH = 320
 #: a silhouette is a ball's when its outline runs unbroken along the fitted circle for
 #: this share of the circumference (used where the model is not known to be round).
-#: Measured on 400 rendered images of the default randomisation (seed 5), learned model:
-#: balls of at least 60 px 0.16 and up, boxes and cylinders at most 0.125; on another
-#: 400 (seed 777) balls 0.148 and up, boxes and cylinders 0.106 but one 231 px fragment
+#: Measured on 400 rendered images of the default randomisation (seed 5, realistic rig,
+#: 640x480, distractors then still allowed the target's colour), learned model: balls of
+#: at least 60 px 0.16 and up, boxes and cylinders at most 0.125; on another 400 (seed
+#: 777) balls 0.148 and up, boxes and cylinders 0.106 but one 231 px fragment
 DISC_ARC_MIN = 0.14
 
 
