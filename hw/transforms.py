@@ -11,6 +11,8 @@ so chains cancel visibly: ``T_world_cam = T_world_robot @ T_robot_cam``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Rotation taking optical-frame vectors (x right, y down, z forward) into the camera
@@ -105,3 +107,8 @@ def frame_with_z(z_axis: np.ndarray) -> np.ndarray:
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
     return np.stack([x, np.cross(z, x), z], axis=1)
+
+
+def wrap_angle_rad(angle_rad: float) -> float:
+    """`angle_rad` wrapped into [-pi, pi) (rad): the one angle wrap of the project."""
+    return (angle_rad + math.pi) % (2 * math.pi) - math.pi

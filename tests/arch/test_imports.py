@@ -8,14 +8,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("hw", "synth", "perception", "control", "cli")
+PACKAGES = ("hw", "synth", "perception", "control", "evaluation", "cli")
 #: what each package may import from the project
 ALLOWED = {
     "hw": set(),
     "perception": {"hw"},
     "control": {"hw", "perception"},
     "synth": {"hw"},
-    "cli": {"hw", "synth", "perception", "control", "cli"},
+    "evaluation": {"hw", "synth", "perception", "control"},
+    "cli": {"hw", "synth", "perception", "control", "evaluation", "cli"},
 }
 
 
