@@ -73,8 +73,8 @@ def placements(compiled, n: int, seed: int) -> list[dict]:
 
 def run_trial(task: dict) -> dict:
     """One search-only mission; `task`: scene, mode, placement, seed, budget_s."""
-    from cli.mission_scoring import FrameTruths
     from control.mission import Mission, MissionConfig
+    from evaluation.mission_scoring import FrameTruths
     from synth.scene import target_rest_position
     from synth.sim_rig import SimRig
 
@@ -263,8 +263,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cli.report_html import experiment_report
     from cli.sim_options import check_out_dir
+    from evaluation.report_html import experiment_report
 
     if not 1 <= args.trials <= 10000:
         raise CliError(f"--trials must be in 1..10000, got {args.trials}")

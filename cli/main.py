@@ -83,9 +83,11 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help, or a usage error argparse has already printed
         return int(exc.code or 0)
+    from evaluation.errors import InputError
+
     try:
         return int(args.func(args) or 0)
-    except CliError as exc:
+    except (CliError, InputError) as exc:
         print(f"chameleon {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

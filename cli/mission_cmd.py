@@ -20,14 +20,8 @@ import numpy as np
 
 from cli.long_run import progress, signal_name, stop_signals_raise
 from cli.main import CliError
-from cli.mission_scoring import (
-    FrameTruths,
-    load_mission_inputs,
-    score_mission,
-    telemetry_csv,
-)
+from cli.mission_inputs import load_mission_inputs
 from cli.out_dir import check_out_dir, is_empty_dir
-from cli.report_html import FrameKeeper, mission_report
 from cli.sim_options import (
     HelpFormatter,
     add_sim_options,
@@ -38,133 +32,22 @@ from cli.sim_options import (
     parse_numbers,
     parse_size_deg,
 )
+from evaluation.mission_scoring import (
+    FrameTruths,
+    evaluate,
+    realism_name,
+    score_mission,
+    telemetry_csv,
+)
+from evaluation.report_html import FrameKeeper, mission_report
 from hw.atomic_io import write_json_atomic, write_text_atomic
 from hw.errors import RigError
-from hw.spec import SIDES
 
 #: the paper's timeline (Sec. 6): scans at 11 and 15 s, alignment ~23 s, long focus ~40 s
 PAPER_TIMELINE_S = {"search_end": 15.0, "align_end": 23.0, "zoom_end": 40.0}
 #: most frames --frames may ask for: about an hour of wall time at the ~30 tracked frames
 #: per second of a 320x240 mission (longer runs: split them; Ctrl-C stops one cleanly)
 MAX_TRACK_FRAMES = 100_000
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _stats(values: list[float]) -> dict[str, float] | None:
-    """{"rms", "max"} of a list of errors (None when empty)."""
-    if not values:
-        return None
-    v = np.asarray(values, float)
-    return {"rms": float(np.sqrt(np.mean(v**2))), "max": float(np.max(np.abs(v)))}
-
-
-def realism_name(sim) -> str:
-    """The realism profile's name the simulator runs ("ideal" when it has none)."""
-    return str(getattr(getattr(sim, "realism", None), "name", "ideal"))
-
-
-def evaluate(log, truth) -> dict:
-    """The mission log against the simulator's truth; `truth((camera, seq))` gives a
-    frame's FrameTruth or raises KeyError. Degrees, pixels and metres at the edge:
-
-    - detection: the bearing (azimuth, elevation) and pixel error at detection, range error;
-    - alignment: the body heading error (true azimuth of the target from the body's axis
-      after the turn);
-    - tracking, each {"rms", "max"} over the tracked frames and eyes: `filter_px` (the
-      particle filter's own estimate vs the true centre's projection), `refined_px` (the
-      centre the mission used, the colour centroid around it, vs the same), `gaze_deg`
-      (each eye's true optical axis vs the true direction to the target), `world_m` (the
-      mission's estimate of the target's world position vs the true one), `centring_px`
-      (the true centre's distance from the image centre).
-    """
-
-    def look(camera, seq):
-        if seq is None:
-            return None
-        try:
-            return truth((camera, seq))
-        except KeyError:
-            return None
-
-    out: dict = {}
-    det = log.detection
-    if det is not None:
-        t = look(det.camera, det.seq)
-        if t is not None and t.target.center_px is not None:
-            out["detection"] = {
-                "bearing_error_deg": {
-                    "azimuth": math.degrees(_wrap(det.azimuth_rad - t.target.azimuth_rad)),
-                    "elevation": math.degrees(det.elevation_rad - t.target.elevation_rad),
-                },
-                "pixel_error_px": float(
-                    np.hypot(*(np.subtract(det.center_px, t.target.center_px)))
-                ),
-                "range_error_m": det.range_m - t.target.range_m,
-                "true_range_m": t.target.range_m,
-            }
-    al = log.alignment
-    if al is not None and al.check_seq:
-        t = look("left", al.check_seq.get("left"))
-        if t is not None:
-            p = np.linalg.inv(t.T_world_robot) @ np.r_[t.target_position_world_m, 1.0]
-            eyes = {}
-            for s in SIDES:
-                ts = look(s, al.check_seq.get(s))
-                if ts is not None and ts.target.visible:
-                    eyes[s] = list(ts.target.center_px)
-            out["alignment"] = {
-                "body_error_deg": math.degrees(math.atan2(-p[1], p[0])),
-                "eyes_center_px": eyes,
-            }
-    errs = {k: [] for k in ("filter_px", "refined_px", "gaze_deg", "world_m", "centring_px")}
-    per_frame = []
-    for tr in log.track:
-        row: dict = {"stamp_s": round(tr.stamp_s, 6)}
-        world_truth = None
-        for s in SIDES:
-            t = look(s, tr.seq.get(s))
-            if t is None:
-                continue
-            world_truth = world_truth or t
-            if s in tr.center_px or s in tr.filter_px:
-                d = t.target_position_world_m - t.T_world_cam[:3, 3]
-                gaze = math.degrees(
-                    math.acos(np.clip(t.T_world_cam[:3, 2] @ d / np.linalg.norm(d), -1, 1))
-                )
-                errs["gaze_deg"].append(gaze)
-                row[f"{s}_gaze_deg"] = round(gaze, 5)
-            if not t.target.visible or t.target.center_px is None:
-                continue
-            c_true = np.asarray(t.target.center_px)
-            for key, est in (("refined_px", tr.center_px), ("filter_px", tr.filter_px)):
-                if s in est:
-                    e = float(np.hypot(*(np.subtract(est[s], c_true))))
-                    errs[key].append(e)
-                    row[f"{s}_{key}"] = round(e, 4)
-            if s in tr.center_px:
-                w, h = t.intrinsics.width, t.intrinsics.height
-                c = float(np.hypot(c_true[0] - (w - 1) / 2, c_true[1] - (h - 1) / 2))
-                errs["centring_px"].append(c)
-                row[f"{s}_centring_px"] = round(c, 4)
-        if world_truth is not None:
-            e = float(
-                np.linalg.norm(
-                    np.subtract(tr.position_world_m, world_truth.target_position_world_m)
-                )
-            )
-            errs["world_m"].append(e)
-            row["world_m"] = round(e, 6)
-        per_frame.append(row)
-    if log.track:
-        out["tracking"] = {
-            "frames": len(log.track),
-            **{k: _stats(v) for k, v in errs.items()},
-            "per_frame": per_frame,
-        }
-    return out
 
 
 def _roi(text: str) -> tuple[float, float]:
@@ -269,10 +152,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cli.mission_faults import BlackEye, parse_fail_eye
-    from cli.target_path import load_target_path
     from control.mission import Mission, MissionConfig
     from control.search_planner import PlanError
+    from evaluation.faults import BlackEye, parse_fail_eye
+    from evaluation.target_path import load_target_path
     from synth.replay import drop_unindexed
     from synth.scene import target_rest_position
 

@@ -6,7 +6,7 @@ age), and with ``--truth DIR`` (the ``--dir`` of `chameleon emulate rig`) the em
 truth of those frames (synth.emulators.rig.EmulatorTruth, by (camera, seq), in the
 mission's world frame: the odometry frame of the rig's pose estimate, anchored at the
 first frame the rig returned, taken before anything moved). The mission
-(control.mission) runs unchanged; the evaluation is cli.mission_cmd.evaluate's.
+(control.mission) runs unchanged; the evaluation is evaluation.mission_scoring.evaluate's.
 """
 
 from __future__ import annotations
@@ -149,10 +149,11 @@ def _stats(v) -> dict | None:
 
 def run_on_rig(args: argparse.Namespace, roi_deg: tuple[float, float]) -> int:
     """The mission on the hardware rig of --rig-config; writes OUT/mission.json."""
-    from cli.mission_cmd import _print_summary, evaluate
+    from cli.mission_cmd import _print_summary
     from cli.out_dir import check_out_dir
     from control.mission import Mission, MissionConfig
     from control.search_planner import PlanError
+    from evaluation.mission_scoring import evaluate
 
     if args.rig_config is None:
         raise CliError("--truth scores a mission on a hardware rig: give --rig-config too")

@@ -154,7 +154,7 @@ def test_bad_input_exits_2(capsys, tmp_path, argv, msg):
 
 
 def test_report_opens_offline_in_chromium_and_matches_the_json(serial):
-    from tests.cli.test_report_html import CHROMIUM, _get
+    from tests.evaluation.test_report_html import CHROMIUM, _get
 
     if CHROMIUM is None:
         pytest.skip("chromium-headless-shell is not installed")

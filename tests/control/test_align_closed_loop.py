@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from cli.mission_cmd import evaluate
 from control.aiming import turn_body
 from control.mission import Mission, MissionConfig
+from evaluation.mission_scoring import evaluate
 from hw.interface import RigWrapper
 from synth.realism.profile import load_realism
 from synth.scene import target_rest_position

@@ -24,9 +24,8 @@ import numpy as np
 import pytest
 
 from cli.experiment_cmd import placements
-from cli.mission_cmd import evaluate
-from cli.mission_scoring import FrameTruths, score_mission
 from control.mission import Mission, MissionConfig
+from evaluation.mission_scoring import FrameTruths, evaluate, score_mission
 from hw.errors import FrameTimeout
 from hw.interface import Rig, RigWrapper, rig_view
 from synth.scene import compile_scene, load_scene, target_rest_position

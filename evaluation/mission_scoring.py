@@ -1,61 +1,139 @@
 """The mission scored against the simulator's truth beyond the headline evaluation:
 every scan detection, why a mission failed, the filter's world error, and the per-frame
-telemetry table (`telemetry.csv`). Also the mission's scene loading, which accepts a
-scene file without a [target] table (a scene with no target in it)."""
+telemetry table (`telemetry.csv`)."""
 
 from __future__ import annotations
 
 import csv
 import io
 import math
-import tomllib
-from pathlib import Path
 
 import numpy as np
 
-from cli.main import CliError
+from hw.spec import SIDES
 
 #: a scan detection farther than this from the true centre (px), and outside the target's
 #: disc (half the larger side of its visible box, plus BBOX_MARGIN_PX), did not see it
 FALSE_DETECTION_PX = 10.0
 BBOX_MARGIN_PX = 3.0
 
-_PLACEHOLDER_TARGET = {
-    "shape": "sphere",
-    "size_m": 0.3,
-    "position_m": [0.0, 0.0],
-    "albedo": [0.6, 0.02, 0.02],
-}
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def load_mission_inputs(args):
-    """(RigSpec, CompiledScene, has_target). A scene file without [target] loads with a
-    placeholder target that the mission command buries under the ground (never seen)."""
-    from cli.sim_options import load_sim_inputs
+def _rms_max(values: list[float]) -> dict[str, float] | None:
+    """{"rms", "max"} of a list of errors (None when empty)."""
+    if not values:
+        return None
+    v = np.asarray(values, float)
+    return {"rms": float(np.sqrt(np.mean(v**2))), "max": float(np.max(np.abs(v)))}
 
-    p = Path(str(args.scene))
-    if p.suffix == ".toml" and p.is_file():
+
+def realism_name(sim) -> str:
+    """The realism profile's name the simulator runs ("ideal" when it has none)."""
+    return str(getattr(getattr(sim, "realism", None), "name", "ideal"))
+
+
+def evaluate(log, truth) -> dict:
+    """The mission log against the simulator's truth; `truth((camera, seq))` gives a
+    frame's FrameTruth or raises KeyError. Degrees, pixels and metres at the edge:
+
+    - detection: the bearing (azimuth, elevation) and pixel error at detection, range error;
+    - alignment: the body heading error (true azimuth of the target from the body's axis
+      after the turn);
+    - tracking, each {"rms", "max"} over the tracked frames and eyes: `filter_px` (the
+      particle filter's own estimate vs the true centre's projection), `refined_px` (the
+      centre the mission used, the colour centroid around it, vs the same), `gaze_deg`
+      (each eye's true optical axis vs the true direction to the target), `world_m` (the
+      mission's estimate of the target's world position vs the true one), `centring_px`
+      (the true centre's distance from the image centre).
+    """
+
+    def look(camera, seq):
+        if seq is None:
+            return None
         try:
-            data = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError):
-            data = None  # load_sim_inputs names the error
-        if isinstance(data, dict) and "target" not in data:
-            from cli.sim_options import check_out_dir
-            from hw.spec import RigSpec, SpecError
-            from synth.scene import SceneError, _parse, compile_scene
+            return truth((camera, seq))
+        except KeyError:
+            return None
 
-            if getattr(args, "out", None):
-                check_out_dir(args.out)
-            data["target"] = dict(_PLACEHOLDER_TARGET)
-            try:
-                spec = RigSpec.load(args.rig)
-                spec.sensor.mode(args.resolution)
-                compiled = compile_scene(_parse(data, str(p)), args.seed)
-            except (SpecError, SceneError) as exc:
-                raise CliError(str(exc)) from None
-            return spec, compiled, False
-    spec, compiled = load_sim_inputs(args)
-    return spec, compiled, True
+    out: dict = {}
+    det = log.detection
+    if det is not None:
+        t = look(det.camera, det.seq)
+        if t is not None and t.target.center_px is not None:
+            out["detection"] = {
+                "bearing_error_deg": {
+                    "azimuth": math.degrees(_wrap(det.azimuth_rad - t.target.azimuth_rad)),
+                    "elevation": math.degrees(det.elevation_rad - t.target.elevation_rad),
+                },
+                "pixel_error_px": float(
+                    np.hypot(*(np.subtract(det.center_px, t.target.center_px)))
+                ),
+                "range_error_m": det.range_m - t.target.range_m,
+                "true_range_m": t.target.range_m,
+            }
+    al = log.alignment
+    if al is not None and al.check_seq:
+        t = look("left", al.check_seq.get("left"))
+        if t is not None:
+            p = np.linalg.inv(t.T_world_robot) @ np.r_[t.target_position_world_m, 1.0]
+            eyes = {}
+            for s in SIDES:
+                ts = look(s, al.check_seq.get(s))
+                if ts is not None and ts.target.visible:
+                    eyes[s] = list(ts.target.center_px)
+            out["alignment"] = {
+                "body_error_deg": math.degrees(math.atan2(-p[1], p[0])),
+                "eyes_center_px": eyes,
+            }
+    errs = {k: [] for k in ("filter_px", "refined_px", "gaze_deg", "world_m", "centring_px")}
+    per_frame = []
+    for tr in log.track:
+        row: dict = {"stamp_s": round(tr.stamp_s, 6)}
+        world_truth = None
+        for s in SIDES:
+            t = look(s, tr.seq.get(s))
+            if t is None:
+                continue
+            world_truth = world_truth or t
+            if s in tr.center_px or s in tr.filter_px:
+                d = t.target_position_world_m - t.T_world_cam[:3, 3]
+                gaze = math.degrees(
+                    math.acos(np.clip(t.T_world_cam[:3, 2] @ d / np.linalg.norm(d), -1, 1))
+                )
+                errs["gaze_deg"].append(gaze)
+                row[f"{s}_gaze_deg"] = round(gaze, 5)
+            if not t.target.visible or t.target.center_px is None:
+                continue
+            c_true = np.asarray(t.target.center_px)
+            for key, est in (("refined_px", tr.center_px), ("filter_px", tr.filter_px)):
+                if s in est:
+                    e = float(np.hypot(*(np.subtract(est[s], c_true))))
+                    errs[key].append(e)
+                    row[f"{s}_{key}"] = round(e, 4)
+            if s in tr.center_px:
+                w, h = t.intrinsics.width, t.intrinsics.height
+                c = float(np.hypot(c_true[0] - (w - 1) / 2, c_true[1] - (h - 1) / 2))
+                errs["centring_px"].append(c)
+                row[f"{s}_centring_px"] = round(c, 4)
+        if world_truth is not None:
+            e = float(
+                np.linalg.norm(
+                    np.subtract(tr.position_world_m, world_truth.target_position_world_m)
+                )
+            )
+            errs["world_m"].append(e)
+            row["world_m"] = round(e, 6)
+        per_frame.append(row)
+    if log.track:
+        out["tracking"] = {
+            "frames": len(log.track),
+            **{k: _rms_max(v) for k, v in errs.items()},
+            "per_frame": per_frame,
+        }
+    return out
 
 
 class FrameTruths:
@@ -90,7 +168,7 @@ def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
-def _stats(v: list[float]) -> dict:
+def _rms_max_n(v: list[float]) -> dict:
     a = np.asarray(v, float)
     return {"rms": float(np.sqrt(np.mean(a**2))), "max": float(np.max(np.abs(a))), "n": len(v)}
 
@@ -142,7 +220,7 @@ def score_mission(log, truths: FrameTruths, has_target: bool) -> dict:
         "why": None if log.success else why_failed(log, truths, has_target),
     }
     if world:
-        out["track_world_m"] = _stats(world)
+        out["track_world_m"] = _rms_max_n(world)
     return out
 
 

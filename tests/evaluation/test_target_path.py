@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from cli.main import CliError
-from cli.target_path import load_target_path
+from evaluation.errors import InputError
+from evaluation.target_path import load_target_path
 
 
 def _write(tmp_path, doc) -> str:
@@ -66,11 +66,11 @@ def test_speed_profile_turns_and_stops(tmp_path):
 )
 def test_bad_files_are_named(tmp_path, doc, msg):
     path = _write(tmp_path, doc)
-    with pytest.raises(CliError) as e:
+    with pytest.raises(InputError) as e:
         load_target_path(path)
     assert msg in str(e.value) and str(path) in str(e.value)
 
 
 def test_missing_file(tmp_path):
-    with pytest.raises(CliError, match="does not exist"):
+    with pytest.raises(InputError, match="does not exist"):
         load_target_path(tmp_path / "nope.json")

@@ -8,13 +8,13 @@ import dataclasses
 
 import numpy as np
 
-from cli.main import CliError
+from evaluation.errors import InputError
 from hw.interface import Frame, Rig, RigWrapper
 from hw.spec import SIDES
 
 
 def parse_fail_eye(text: str | None) -> tuple[str, float] | None:
-    """'left@12.5' -> ('left', 12.5); None stays None; else a CliError naming the flag."""
+    """'left@12.5' -> ('left', 12.5); None stays None; else a InputError naming the flag."""
     if text is None:
         return None
     side, _, t = text.partition("@")
@@ -23,7 +23,7 @@ def parse_fail_eye(text: str | None) -> tuple[str, float] | None:
     except ValueError:
         t_s = float("nan")
     if side not in SIDES or not (t_s >= 0):
-        raise CliError(f"--fail-eye takes SIDE@SECONDS with SIDE left or right, got {text!r}")
+        raise InputError(f"--fail-eye takes SIDE@SECONDS with SIDE left or right, got {text!r}")
     return side, t_s
 
 

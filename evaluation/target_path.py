@@ -31,14 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cli.main import CliError
+from evaluation.errors import InputError
 
 MAX_SPEED_M_S = 0.5
 _STEP_S = 0.01  # integration step of a speed profile (s)
 
 
-def _bad(path, key: str, why: str) -> CliError:
-    return CliError(f"--target-path {path}: {key} {why}")
+def _bad(path, key: str, why: str) -> InputError:
+    return InputError(f"--target-path {path}: {key} {why}")
 
 
 def _num(path, key: str, v, lo: float | None = None, hi: float | None = None) -> float:
@@ -53,13 +53,13 @@ def load_target_path(path: str | Path) -> Callable[[float], tuple[float, float]]
     """xy(t_s) -> (x, y) world metres from a target path file."""
     p = Path(path)
     if not p.is_file():
-        raise CliError(f"--target-path {p} does not exist; give a JSON file (see --help)")
+        raise InputError(f"--target-path {p} does not exist; give a JSON file (see --help)")
     try:
         doc = json.loads(p.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CliError(f"--target-path {p}: not valid JSON: {exc}") from None
+        raise InputError(f"--target-path {p}: not valid JSON: {exc}") from None
     if not isinstance(doc, dict) or ("waypoints" in doc) == ("segments" in doc):
-        raise CliError(
+        raise InputError(
             f"--target-path {p}: needs exactly one of the keys 'waypoints' or 'segments'"
         )
     extra = set(doc) - {"waypoints", "segments", "start_xy_m", "heading_deg"}
