@@ -187,14 +187,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+#: problems `--verify` prints before it counts the rest
+PROBLEMS_SHOWN = 20
+
+
 def _verify(out: Path) -> int:
     from synth.dataset.manifest import verify
 
     if not out.is_dir():
         raise CliError(f"--verify {out}: no such directory")
     problems = verify(out)
-    for p in problems:
+    for p in problems[:PROBLEMS_SHOWN]:
         print(f"  {p}", file=sys.stderr)
+    if len(problems) > PROBLEMS_SHOWN:
+        print(f"  ... and {len(problems) - PROBLEMS_SHOWN} more", file=sys.stderr)
     if problems:
         print(f"{out}: {len(problems)} problem(s)", file=sys.stderr)
         return 1

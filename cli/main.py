@@ -73,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         importlib.import_module(f"cli.{name}_cmd").register(sub)
+    #: subcommand name -> its parser, for errors found after parsing (unknown arguments)
+    parser.commands = dict(sub.choices)
     return parser
 
 
@@ -80,7 +82,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = join_negative_values(list(sys.argv[1:] if argv is None else argv))
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # named by the subcommand's parser, with its usage, not the top level's
+            parser.commands.get(args.command, parser).error(
+                f"unrecognized arguments: {' '.join(extra)}"
+            )
     except SystemExit as exc:  # --help, or a usage error argparse has already printed
         return int(exc.code or 0)
     from evaluation.errors import InputError

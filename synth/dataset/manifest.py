@@ -199,6 +199,10 @@ def finalize(out: Path, job: Job) -> dict[str, Any]:
     return counts
 
 
+#: missing samples `verify` names before it says "..."
+MISSING_SHOWN = 5
+
+
 def verify(out: Path) -> list[str]:
     """Every problem of the set at `out` (empty: every checksum and count holds)."""
     man = read_manifest(out)
@@ -221,8 +225,11 @@ def verify(out: Path) -> list[str]:
             problems.append(f"{rel}: checksum differs from the manifest (changed or corrupt)")
     count = int(man.get("count", 0))
     have = complete_samples(out)
-    for i in sorted(set(range(count)) - have):
-        problems.append(f"samples/{sample_id(i)}: missing")
+    missing = sorted(set(range(count)) - have)
+    if missing:  # one line, however many: a count and the first few
+        first = ", ".join(sample_id(i) for i in missing[:MISSING_SHOWN])
+        more = ", ..." if len(missing) > MISSING_SHOWN else ""
+        problems.append(f"samples: {len(missing)} of {count} missing ({first}{more})")
     sdir = out / "samples"
     for p in sorted(sdir.iterdir()) if sdir.is_dir() else ():
         if not SAMPLE_NAME.match(p.name):

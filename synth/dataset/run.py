@@ -107,6 +107,14 @@ def _init_process(job: Job) -> None:
     _WORKER = SampleWorker(job)
 
 
+def _init_pool_process(job: Job) -> None:
+    """A process pool's worker: bound to its parent's life (synth.worker_lifetime)."""
+    from synth.worker_lifetime import bind_to_parent
+
+    bind_to_parent()
+    _init_process(job)
+
+
 def _make_unit(w: SampleWorker, unit: list[int], on_done=None) -> list[dict]:
     """The samples of one scene variant, then (with --mcap) its sequence's MCAP file."""
     out = w.make_many(unit, on_done)
@@ -136,13 +144,20 @@ def _run_processes(job, units, done_cb, workers: int) -> None:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")
-    ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_process, initargs=(job,))
+    ex = ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_pool_process, initargs=(job,)
+    )
     try:
         pending = {ex.submit(_process_unit, u) for u in units}
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
                 done_cb(f.result())
+    except KeyboardInterrupt:  # Ctrl-C or a stop signal: the workers go now, one line is said
+        from synth.worker_lifetime import stop_pool
+
+        stop_pool(ex)
+        raise
     except BaseException:
         ex.shutdown(wait=True, cancel_futures=True)  # a failed unit stops the rest
         raise
