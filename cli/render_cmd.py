@@ -8,13 +8,14 @@ from pathlib import Path
 
 from cli.main import CliError
 from cli.sim_options import (
+    TARGET_XYZ_HELP,
     HelpFormatter,
     add_sim_options,
-    check_above_ground,
     check_in_world,
     load_sim_inputs,
     make_sim_rig,
     parse_numbers,
+    target_on_ground,
 )
 
 
@@ -54,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--target-xyz",
         default=None,
-        help="move the target's centre to X,Y,Z world metres (Z taken as given)",
+        help=TARGET_XYZ_HELP + "; with X,Y,Z its centre is put at that height as given",
     )
     p.add_argument(
         "--robot-pose", default="0,0,0", help="robot X,Y (m) and yaw (deg, left +) in the world"
@@ -84,9 +85,7 @@ def run(args: argparse.Namespace) -> int:
         raise CliError(f"{exc} (see --rig to change the rig's limits)") from None
     check_in_world((rx, ry), "--robot-pose")
     if args.target_xyz is not None:
-        txyz = tuple(parse_numbers(args.target_xyz, "--target-xyz", (3,), "X,Y,Z (m)"))
-        check_in_world(txyz[:2], "--target-xyz")
-        check_above_ground(compiled, txyz, "--target-xyz")
+        txyz = target_on_ground(compiled, args.target_xyz, z_given="keep")
         compiled = compiled.with_target_at(txyz)
 
     rig = make_sim_rig(

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
+import sys
 
 from cli.main import CliError
 from cli.out_dir import check_out_dir  # noqa: F401  (shared by every command)
@@ -213,6 +214,49 @@ def check_above_ground(compiled, xyz: tuple[float, float, float], flag: str) -> 
             f"ground (the terrain there is at Z = {ground:.3f} m); give Z >= {ground:.3f}, "
             f"e.g. {rest:.3f} to rest the target on the ground"
         )
+
+
+#: the help text of --target-xyz, the same in every command that places a target
+TARGET_XYZ_HELP = (
+    "the target's ground position X,Y (world metres): it rests on the ground there; "
+    "X,Y,ground says the same; a placement inside an object or a rock is refused, naming it"
+)
+#: how far (m) a given Z may lie from the resting height before a moving target says so
+REST_Z_NOTE_M = 0.01
+
+
+def target_on_ground(
+    compiled, text: str, flag: str = "--target-xyz", z_given: str = "rest"
+) -> tuple[float, float, float]:
+    """The target's centre (world m) from 'X,Y', 'X,Y,ground' or 'X,Y,Z': on the ground at
+    (X, Y), clear of every object (synth.placement). A numeric Z is taken as given where the
+    command can hold it (`z_given="keep"`: a still render; it must not lie under the
+    ground) and otherwise (`"rest"`: the target moves on the ground) replaced by the
+    resting height, with a note on stderr when they differ by more than REST_Z_NOTE_M."""
+    from synth.placement import PlacementError, place_target
+
+    words = text.split(",")
+    ground = len(words) == 3 and words[2].strip().lower() == "ground"
+    vals = parse_numbers(
+        ",".join(words[:2]) if ground else text, flag, (2, 3), "X,Y[,Z|ground] (m)"
+    )
+    check_in_world((vals[0], vals[1]), flag)
+    try:
+        rest = place_target(compiled, vals[0], vals[1], flag)
+    except PlacementError as exc:
+        raise CliError(str(exc)) from None
+    if len(vals) == 2:
+        return rest
+    if z_given == "keep":
+        check_above_ground(compiled, tuple(vals), flag)
+        return (vals[0], vals[1], vals[2])
+    if abs(vals[2] - rest[2]) > REST_Z_NOTE_M:
+        print(
+            f"note: {flag} Z = {vals[2]:g} m replaced by {rest[2]:.3f} m, the height at which "
+            "the target rests on the ground there (give X,Y alone)",
+            file=sys.stderr,
+        )
+    return rest
 
 
 def load_sim_inputs(args: argparse.Namespace):

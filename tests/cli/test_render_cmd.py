@@ -126,7 +126,7 @@ def test_capture_json_projects_with_cv2(capture):
         (["--focal-mm", "50"], ["left_focal_mm", "50", "6..36"]),
         (["--resolution", "800x600"], ["800x600", "320x240, 640x480, 1280x1024"]),
         (["--scene", "moon"], ["moon", "flat, sand"]),
-        (["--target-xyz", "4,0.5"], ["--target-xyz", "three"]),
+        (["--target-xyz", "4"], ["--target-xyz", "two or three"]),
         (["--tilt-deg", "abc"], ["--tilt-deg", "abc"]),
         (["--seed", "-1"], ["--seed", "non-negative"]),
         (["--robot-pose", "1000,0,0"], ["--robot-pose", "-400..400"]),
