@@ -30,6 +30,7 @@ COMMANDS = (
     "experiment",
     "budget",
     "calibrate",
+    "figures",
 )
 
 _NEGATIVE_VALUE = re.compile(r"^-\d|^-\.\d|^-(inf|infinity|nan)(,|$)", re.IGNORECASE)

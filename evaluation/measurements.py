@@ -1,0 +1,85 @@
+"""The measuring runs behind the results file (`evaluation.results`), one per group.
+
+Each group runs the product's own commands in a subprocess, exactly as a user would
+(`python -m cli.main ...`; the command is recorded with every figure), and reads the
+figures from the files they write. `--quick` runs shorter versions (fewer frames) for CI,
+so a run that breaks is seen; the published file is made without it.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+from evaluation.results import ROOT, Figure
+
+#: the default mission's scenes and profiles whose figures the docs state
+MISSION_SCENES = ("flat", "sand")
+MISSION_PROFILES = ("ideal", "realistic")
+
+
+def run_command(args: list[str], cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """`chameleon ARGS` in a fresh interpreter (its output captured)."""
+    return subprocess.run(
+        [sys.executable, "-m", "cli.main", *args], cwd=cwd, capture_output=True, text=True
+    )
+
+
+def _get(d: dict, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or d.get(k) is None:
+            return None
+        d = d[k]
+    return d
+
+
+def mission_figures(doc: dict, prefix: str, profile: str, command: str) -> list[Figure]:
+    """The figures of one mission.json (see docs/formats/mission.md), named `prefix.*`."""
+    ev = doc.get("evaluation") or {}
+    picks = [
+        ("detection.bearing_deg", ("detection", "bearing_error_deg", "angle"), "deg", 3),
+        ("detection.pixel_px", ("detection", "pixel_error_px"), "px", 2),
+        ("alignment.heading_deg", ("alignment", "body_error_deg"), "deg", 3),
+        ("tracking.filter_px_rms", ("tracking", "filter_px", "rms"), "px", 2),
+        ("tracking.refined_px_rms", ("tracking", "refined_px", "rms"), "px", 2),
+        ("tracking.gaze_deg_rms", ("tracking", "gaze_deg", "rms"), "deg", 3),
+        ("tracking.world_m_rms", ("tracking", "world_m", "rms"), "m", 3),
+    ]
+    out = []
+    for name, keys, unit, digits in picks:
+        v = _get(ev, *keys)
+        if isinstance(v, (int, float)):
+            value = abs(float(v)) if name == "alignment.heading_deg" else float(v)
+            out.append(Figure(f"{prefix}.{name}", value, unit, profile, command, digits))
+    speed = _get(doc, "benchmark", "rig_per_wall")
+    if isinstance(speed, (int, float)):
+        out.append(Figure(f"{prefix}.speed_rig_per_wall", float(speed), "x", profile, command, 2))
+    return out
+
+
+def measure_mission(quick: bool = False, progress: Callable[[str], None] = print) -> list[Figure]:
+    """The default mission on each scene and profile: its accuracy figures and speed."""
+    figures = []
+    with tempfile.TemporaryDirectory(prefix="chameleon-figures-") as tmp:
+        for scene in MISSION_SCENES:
+            for profile in MISSION_PROFILES:
+                args = ["mission", "--scene", scene, "--realism", profile]
+                if quick:
+                    args += ["--frames", "20"]
+                command = "chameleon " + " ".join(args)
+                progress(f"figures: {command}")
+                out = Path(tmp) / f"{scene}-{profile}"
+                proc = run_command([*args, "--no-progress", "--out", str(out)])
+                if proc.returncode not in (0, 1):  # 1: the mission failed, still measured
+                    raise RuntimeError(f"{command} exited {proc.returncode}: {proc.stderr}")
+                doc = json.loads((out / "mission.json").read_text())
+                figures += mission_figures(doc, f"mission.{scene}.{profile}", profile, command)
+    return figures
+
+
+#: group name -> its measuring run
+GROUPS: dict[str, Callable[..., list[Figure]]] = {"mission": measure_mission}
