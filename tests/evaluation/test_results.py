@@ -12,7 +12,6 @@ from evaluation.results import (
     check_docs,
     put_group,
     read_results,
-    render_markdown,
     write_results,
 )
 
