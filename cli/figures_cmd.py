@@ -44,6 +44,7 @@ def run(args: argparse.Namespace) -> int:
     from evaluation.measurements import GROUPS
     from evaluation.results import (
         RESULTS_JSON,
+        RESULTS_MD,
         check_docs,
         put_group,
         read_results,
@@ -59,7 +60,9 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as exc:
         raise CliError(f"{root / RESULTS_JSON}: {exc}; remove it to measure anew") from None
     if args.check:
+        # every page but docs/results.md, which is the file's own rendering
         docs = [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
+        docs = [p for p in docs if p != root / RESULTS_MD]
         problems = check_docs([p for p in docs if p.is_file()], doc)
         for p in problems:
             print(f"  {p}", file=sys.stderr)
