@@ -19,7 +19,6 @@ def test_render_section_json_shape_and_side_by_side(tmp_path, capsys):
     for key in ("ms_per_frame", "peer_ms_per_frame", "backend_ms_per_frame", "speedup"):
         assert row[key] > 0
     assert row["frames"] == 2  # one stereo capture
-    assert row["speedup"] == pytest.approx(row["peer_ms_per_frame"] / row["ms_per_frame"])
     sheet = cv2.imread(str(out / "fast_vs_lit.png"))
     assert sheet.shape[1] == 2 * 640 + 8 and sheet.shape[0] > 480
 

@@ -93,6 +93,8 @@ BASE: dict[str, dict[str, str | None]] = {
         "--resolution": "320x240",
     },
     "emulate rig": {"--dir": "{case}/emu", "--scene": "flat", "--fps": "5"},
+    # the check only: a measuring run is minutes of missions
+    "figures": {"--check": None, "--root": "{case}"},
 }
 #: where one flag needs other settings to mean anything (the serial protocols' flags)
 BASE_FOR_FLAG: dict[tuple[str, str], dict[str, str | None]] = {
@@ -112,6 +114,7 @@ OUT_KIND = {
     "hw check": None,
     "emulate rig": None,  # writes into its --dir
     "calibrate": "toml",
+    "figures": None,  # writes under its --root
 }
 #: files a command replaces when the fuzz names the case's file (as cp does)
 REPLACES_FILE = {("perceive", "--out"), ("learn-target", "--out"), ("calibrate", "--report")}
@@ -205,6 +208,11 @@ def _write_rig_config(case_dir: Path) -> Path:
     return rig
 
 
+def _tree(d: Path) -> dict[str, bytes]:
+    """Every file under `d` by relative path, with its bytes."""
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
 def _argv(cmd: str, flag: str, value: str, case_dir: Path) -> list[str]:
     places = {"rig": case_dir / "rig.toml", "set": case_dir / "set", "cap": case_dir / "cap"}
     places["case"] = case_dir
@@ -287,7 +295,8 @@ def test_malformed_values_never_give_a_traceback(
     named_it = (cmd, flag) in REPLACES_FILE and template == "{file}"
     if not (named_it and code == 0):  # a file named as the output file is replaced, as cp does
         assert (case_dir / "afile.txt").read_text() == "keep me\n", argv
-    assert not Path("/proc/x").exists()
+    # the inputs a command reads are left as they were, file for file
+    assert _tree(case_dir / "cap") == _tree(capture), argv
     for path in case_dir.rglob("*.json"):
         try:
             strict_json(path.read_text())
