@@ -29,7 +29,7 @@ from cli.sim_options import (
     seed_type,
 )
 
-REALISM_PRESETS = ("ideal", "realistic")
+REALISM_PRESETS = ("ideal", "realistic", "pessimistic")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

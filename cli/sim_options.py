@@ -45,14 +45,15 @@ def add_render_options(p: argparse.ArgumentParser, resolution: str, preset: str)
 
 
 def add_realism_option(p: argparse.ArgumentParser, default: str = "realistic") -> None:
-    """--realism ideal|realistic|FILE: which errors the simulated rig makes."""
+    """--realism ideal|realistic|pessimistic|FILE: which errors the simulated rig makes."""
     p.add_argument(
         "--realism",
         default=default,
-        metavar="ideal|realistic|FILE",
+        metavar="ideal|realistic|pessimistic|FILE",
         help="the simulator's error profile: ideal (exact joints, calibration, timing), "
         "realistic (a Pelco-D rig's latency, quantisation, calibration, rolling shutter, "
-        f"slip...) or a TOML file on either (default: {default})",
+        "slip...), pessimistic (the bad end of the same published figures: 4-frame VISCA "
+        f"replies, uncalibrated skid steering...) or a TOML file on any (default: {default})",
     )
 
 

@@ -19,7 +19,7 @@ from evaluation.results import ROOT, Figure
 
 #: the default mission's scenes and profiles whose figures the docs state
 MISSION_SCENES = ("flat", "sand")
-MISSION_PROFILES = ("ideal", "realistic")
+MISSION_PROFILES = ("ideal", "realistic", "pessimistic")
 
 
 def run_command(args: list[str], cwd: Path = ROOT) -> subprocess.CompletedProcess:

@@ -2,10 +2,12 @@
 
 A profile is a TOML file with one table per error source (``[joints]``, ``[commands]``,
 ``[lens]``, ``[calibration]``, ``[exposure]``, ``[body]``, ``[time]``, ``[sensor]``); each
-table has ``enabled`` and its numbers. Two presets ship in ``synth/realism/presets``:
-``ideal`` (every source off: the simulator of geometry tests) and ``realistic`` (the
+table has ``enabled`` and its numbers. Three presets ship in ``synth/realism/presets``:
+``ideal`` (every source off: the simulator of geometry tests), ``realistic`` (the
 default of missions, datasets and validation; every number there says where it comes
-from). A user file names a base preset and overrides keys::
+from) and ``pessimistic`` (the bad end of the same published figures, each cited as
+``cite: SOURCE: FIGURE -> VALUE`` or named an assumption). A user file names a base preset
+and overrides keys::
 
     base = "realistic"
     unit_seed = 3            # another physical unit: other per-unit calibration errors
@@ -27,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 PRESET_DIR = Path(__file__).parent / "presets"
-PRESETS = ("ideal", "realistic")
+PRESETS = ("ideal", "realistic", "pessimistic")
 
 
 class RealismError(ValueError):
@@ -228,8 +230,8 @@ class RealismProfile:
 
 
 def load_realism(name_or_path: str | Path, overrides: dict | None = None) -> RealismProfile:
-    """A preset by name ("ideal", "realistic") or a TOML file, with optional `overrides`:
-    a nested dict (``{"joints": {"head_latency_s": 0.05}}``) or dotted keys
+    """A preset by name (PRESETS) or a TOML file, with optional `overrides`: a nested
+    dict (``{"joints": {"head_latency_s": 0.05}}``) or dotted keys
     (``{"joints.head_latency_s": 0.05}``). RealismError names the key and the file."""
     text = str(name_or_path)
     if text in PRESETS:
