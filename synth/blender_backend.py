@@ -503,6 +503,7 @@ def _mesh_object(bpy, part: MeshPart, material):
     me.update()
     obj = bpy.data.objects.new(part.name, me)
     obj.pass_index = int(part.object_index)
+    obj.visible_shadow = bool(part.casts_shadows)
     obj.matrix_world = mathutils.Matrix(np.asarray(part.T_world_part, dtype=float))
     return obj
 
@@ -527,11 +528,11 @@ class _Materials:
             if m == "ground":
                 return "sand" if self.scene.ground == "sand" else "floor"
             return m
-        if m in ("target", "rock", "distractor"):
+        if m in ("target", "rock", "distractor", "asset"):
             return m
         raise BlenderError(
             f"part {part.name!r} has material {m!r}; the Blender backend knows "
-            "ground, sand, floor, target, rock, distractor"
+            "ground, sand, floor, target, rock, distractor, asset"
         )
 
     def get(self, part: MeshPart):
@@ -663,6 +664,15 @@ class _Materials:
         nt.links.new(self._bump(nt, relief, 0.01), bsdf.inputs["Normal"])
         bsdf.inputs["Roughness"].default_value = 0.85
         bsdf.inputs["Specular IOR Level"].default_value = 0.3
+        return mat
+
+    def _asset(self):
+        """A user's mesh asset: a dielectric of its per-vertex albedo (its file's colours
+        or texture, sampled at the vertices by synth.assets)."""
+        mat, nt, bsdf, albedo, _vec = self._new("asset")
+        nt.links.new(albedo, bsdf.inputs["Base Color"])
+        bsdf.inputs["Roughness"].default_value = 0.5
+        bsdf.inputs["Specular IOR Level"].default_value = 0.4
         return mat
 
     def _distractor(self):

@@ -39,6 +39,10 @@ class MeshPart:
     T_world_part: np.ndarray = field(default_factory=lambda: np.eye(4))
     #: True for parts whose lighting can be baked (static): everything but the target
     static: bool = True
+    #: whether the part shadows the sun (an asset may not: `casts_shadows = false`)
+    casts_shadows: bool = True
+    #: the semantic class of an asset's part (None for the built-in kinds)
+    semantic_class: str | None = None
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from synth.compiled import INDEX_BACKGROUND, CompiledScene
 from synth.scene import SceneError, target_rest_position
 
 #: materials of the parts a target cannot pass through (the ground is not one)
-SOLID_MATERIALS = ("distractor", "rock")
+SOLID_MATERIALS = ("distractor", "rock", "asset")
 #: the time step (s) at which a moving target's path is checked against the footprints
 PATH_STEP_S = 0.02
 
@@ -75,7 +75,7 @@ def _hull_ccw(xy: np.ndarray) -> np.ndarray:
 
 
 def footprints(compiled: CompiledScene) -> list[Footprint]:
-    """The footprint of every solid part of the scene (objects and rocks)."""
+    """The footprint of every solid part of the scene (objects, rocks and assets)."""
     out = []
     for p in compiled.parts:
         if p.object_index != INDEX_BACKGROUND or p.material not in SOLID_MATERIALS:

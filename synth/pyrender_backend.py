@@ -355,7 +355,7 @@ class PyrenderBackend(Backend):
             [
                 (vn[0], p.faces)
                 for p, vn in zip(static, world, strict=True)
-                if p.material not in GROUND_MATERIALS
+                if p.material not in GROUND_MATERIALS and p.casts_shadows
             ],
         )
         self._occlusion = SunOcclusion(self._sun_dir, scene.terrain, casters)

@@ -101,6 +101,8 @@ class SceneDef:
     rocks: RocksDef
     light: LightDef
     source: str
+    #: mesh files placed in the world (synth.scene_assets)
+    assets: tuple = ()
 
 
 def builtin_scenes() -> list[str]:
@@ -290,6 +292,9 @@ def _parse(data: dict, file: str) -> SceneDef:
         sky=lt.vector("sky", 3, lo=0.0, hi=5.0),
     )
     lt.done()
+    from synth.scene_assets import parse_assets
+
+    assets = parse_assets(top, file)
     top.done()
     return SceneDef(
         name=str(name),
@@ -301,6 +306,7 @@ def _parse(data: dict, file: str) -> SceneDef:
         rocks=rocks,
         light=light,
         source=file,
+        assets=assets,
     )
 
 
@@ -667,6 +673,12 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
     normals = vertex_normals([(m[1], m[2], m[3]) for m in meshes])
     for m, n in zip(meshes, normals, strict=True):
         parts.append(_part(m[0], m[1], m[2], n, m[4], m[5], m[6], m[7], m[8]))
+    if scene.assets:
+        from synth.scene_assets import asset_parts, bounding_sphere
+
+        for part in asset_parts(hf, scene.assets):
+            parts.append(part)
+            spheres.append(bounding_sphere(part))
     L = scene.light
     az, el = math.radians(L.sun_azimuth_deg), math.radians(L.sun_elevation_deg)
     sun_dir = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
