@@ -161,9 +161,14 @@ class SimRig(Rig):
         if vibration_rad is None:
             vibration_rad = SAND_VIBRATION_RAD if self.scene.ground == "sand" else 0.0
         body_args = (self.spec, self.scene.terrain, seed, start_pose, vibration_rad)
-        if self.realism.body.enabled:
+        if self.realism.body.enabled or self.realism.gyro.enabled:
             motion = PlanarMotion(
-                self.realism.body, self.scene.ground, start_pose, seed, self.realism.unit_seed
+                self.realism.body,
+                self.scene.ground,
+                start_pose,
+                seed,
+                self.realism.unit_seed,
+                gyro=self.realism.gyro,
             )
             self.body: Body = SlippingBody(*body_args, motion=motion)
         else:

@@ -6,6 +6,11 @@ acceleration limits (no steps). The body moves (1 - slip) of the wheels' forward
 wheels, and its heading drifts by a per-unit rate (rad per metre driven, drawn within
 +/- `heading_drift_deg_per_m`): unequal wheel radii.
 
+With a gyro (`GyroProfile` enabled) the pose estimate's heading integrates the gyro's
+reading of the body's true yaw rate (plus its per-unit bias and white noise) instead of
+the wheels' yaw, and its position the wheels' distance along that heading: the fusion a
+base's EKF makes of wheels and a yaw gyro.
+
 Disabled: the wheels follow commands at once, nothing slips, odometry is exact.
 """
 
@@ -15,7 +20,7 @@ import math
 
 import numpy as np
 
-from synth.realism.profile import BodyProfile
+from synth.realism.profile import BodyProfile, GyroProfile
 
 #: longest integration step inside a velocity ramp (s); arcs are exact outside ramps
 _RAMP_STEP_S = 0.002
@@ -31,6 +36,7 @@ class PlanarMotion:
         start_xy_yaw: tuple[float, float, float],
         seed: int,
         unit_seed: int = 0,
+        gyro: GyroProfile | None = None,
     ):
         self.p = profile
         on = profile.enabled
@@ -50,6 +56,17 @@ class PlanarMotion:
         self.cmd_v = 0.0
         self.cmd_w = 0.0
         self.odometer_m = 0.0
+        self.gyro = gyro is not None and gyro.enabled
+        g_rng = np.random.default_rng([seed, unit_seed, 59])
+        self.gyro_bias_rad_s = (
+            math.radians(float(g_rng.uniform(-1.0, 1.0)) * gyro.bias_spread_deg_s)
+            if self.gyro
+            else 0.0
+        )
+        self.gyro_noise_rad_rt_s = (
+            math.radians(gyro.noise_density_deg_s_rt_hz) if self.gyro else 0.0
+        )
+        self._gyro_rng = np.random.default_rng([seed, 61])
 
     def command(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
         self.cmd_v, self.cmd_w = float(forward_m_s), float(yaw_rate_rad_s)
@@ -98,8 +115,13 @@ class PlanarMotion:
         self.wheel_w = step(self.wheel_w, self.cmd_w, self.max_yaw_accel)
 
     def _integrate(self, v_wheel: float, w_wheel: float, h: float) -> None:
-        _arc(self.true, v_wheel * (1.0 - self.slip), w_wheel * (1.0 - self.yaw_slip), h)
-        _arc(self.odom, v_wheel, w_wheel + self.drift_rad_per_m * abs(v_wheel), h)
+        w_true = w_wheel * (1.0 - self.yaw_slip)
+        _arc(self.true, v_wheel * (1.0 - self.slip), w_true, h)
+        if self.gyro:  # the gyro's mean rate over the step: truth + bias + white noise
+            noise = self.gyro_noise_rad_rt_s / math.sqrt(h) * float(self._gyro_rng.normal())
+            _arc(self.odom, v_wheel, w_true + self.gyro_bias_rad_s + noise, h)
+        else:
+            _arc(self.odom, v_wheel, w_wheel + self.drift_rad_per_m * abs(v_wheel), h)
         self.odometer_m += abs(v_wheel * (1.0 - self.slip)) * h
 
     def extrapolate_true(self, t_s: float) -> tuple[float, float, float]:

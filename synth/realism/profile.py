@@ -1,7 +1,8 @@
 """The realism profile: which errors a simulated rig makes, and how large they are.
 
 A profile is a TOML file with one table per error source (``[joints]``, ``[commands]``,
-``[lens]``, ``[calibration]``, ``[exposure]``, ``[body]``, ``[time]``, ``[sensor]``); each
+``[lens]``, ``[calibration]``, ``[exposure]``, ``[body]``, ``[gyro]``, ``[time]``,
+``[sensor]``); each
 table has ``enabled`` and its numbers. Three presets ship in ``synth/realism/presets``:
 ``ideal`` (every source off: the simulator of geometry tests), ``realistic`` (the
 default of missions, datasets and validation; every number there says where it comes
@@ -157,6 +158,20 @@ class BodyProfile:
 
 
 @dataclass(frozen=True)
+class GyroProfile:
+    """A yaw-rate gyro fused with the wheels, as a base's EKF does (robot_localization): the
+    pose estimate's heading integrates the gyro instead of the wheels' yaw (which
+    skid-steering over-reports), its position the wheels' distance along that heading. The
+    gyro reads the body's true yaw rate plus a per-unit bias, drawn within
+    +/- `bias_spread_deg_s`, plus white noise of `noise_density_deg_s_rt_hz` (deg/s/sqrt(Hz):
+    the heading's random walk grows as that times sqrt(t))."""
+
+    enabled: bool
+    noise_density_deg_s_rt_hz: float = _num(0.0, 1.0)
+    bias_spread_deg_s: float = _num(0.0, 10.0)
+
+
+@dataclass(frozen=True)
 class TimeProfile:
     """Whether computing costs rig time: the measured wall time of perception and control,
     times `compute_scale` (this machine against the robot's computer), is added to the
@@ -191,6 +206,7 @@ SECTIONS: dict[str, type] = {
     "calibration": CalibrationProfile,
     "exposure": ExposureProfile,
     "body": BodyProfile,
+    "gyro": GyroProfile,
     "time": TimeProfile,
     "sensor": SensorProfile,
 }
@@ -208,6 +224,7 @@ class RealismProfile:
     calibration: CalibrationProfile
     exposure: ExposureProfile
     body: BodyProfile
+    gyro: GyroProfile
     time: TimeProfile
     sensor: SensorProfile
 
