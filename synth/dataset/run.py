@@ -10,7 +10,6 @@ sample i is the same: it depends on (seed, i) alone.
 
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 import time
@@ -160,37 +159,29 @@ class _ActorBody:
 
 
 def _run_ray(job, units, done_cb, workers: int, address: str | None) -> None:
+    """K actors on a local Ray (loopback only) or, with `address`, on that cluster."""
+    from synth.ray_local import RayMissing, ray_session
+
     try:
-        import ray
-    except ImportError:
-        raise DatasetError(
-            "--executor ray needs Ray: pip install 'chameleon-rig[ray]' (ray==2.60.0)"
-        ) from None
-    started = False
-    if not ray.is_initialized():
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
-        Actor = ray.remote(max_restarts=2, max_task_retries=2, num_cpus=1)(_ActorBody)
-        actors = [Actor.remote(job) for _ in range(max(1, min(workers, len(units))))]
-        queue = list(units)
-        running: dict[Any, Any] = {}
-        for a in actors:
-            if queue:
-                running[a.make_unit.remote(queue.pop(0))] = a
-        while running:
-            ready, _ = ray.wait(list(running), num_returns=1)
-            for ref in ready:
-                a = running.pop(ref)
-                done_cb(ray.get(ref))
+        with ray_session(address) as ray:
+            Actor = ray.remote(max_restarts=2, max_task_retries=2, num_cpus=1)(_ActorBody)
+            actors = [Actor.remote(job) for _ in range(max(1, min(workers, len(units))))]
+            queue = list(units)
+            running: dict[Any, Any] = {}
+            for a in actors:
                 if queue:
                     running[a.make_unit.remote(queue.pop(0))] = a
-        for a in actors:
-            ray.kill(a)
-    finally:
-        if started:
-            ray.shutdown()
+            while running:
+                ready, _ = ray.wait(list(running), num_returns=1)
+                for ref in ready:
+                    a = running.pop(ref)
+                    done_cb(ray.get(ref))
+                    if queue:
+                        running[a.make_unit.remote(queue.pop(0))] = a
+            for a in actors:
+                ray.kill(a)
+    except RayMissing as exc:
+        raise DatasetError(f"--executor ray {exc}") from None
 
 
 # --- progress ----------------------------------------------------------------------------
