@@ -29,8 +29,7 @@ from pathlib import Path
 from cli.main import CliError
 from cli.out_dir import check_out_file
 from hw.atomic_io import write_json_atomic
-
-SCHEMA = "chameleon.perception/1"
+from perception.perception_doc import SCHEMA
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -56,8 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def perceive_capture(cap_dir: str | Path, model_path: str | Path | None = None) -> dict:
-    """The perception.json document of one capture directory (truth never read)."""
-    from perception.pipeline import Perception
+    """The perception.json document of one capture directory (truth never read): the
+    project's stack (perception.perception_doc, the builder `validate` scores too) on
+    the capture's frames, with the schema and the model file."""
+    from perception.perception_doc import ProjectPerception
     from perception.target_model import DEFAULT_MODEL_PATH, TargetModel
     from synth.capture_io import CaptureError, read_capture
 
@@ -70,19 +71,7 @@ def perceive_capture(cap_dir: str | Path, model_path: str | Path | None = None) 
         model = TargetModel.load(mp)
     except ValueError as exc:
         raise CliError(str(exc)) from None
-    perc = Perception(model=model)
-    frames = dict(cap.frames)
-    dets = {side: perc.detect(f) for side, f in frames.items()}
-    doc: dict = {
-        "schema": SCHEMA,
-        "model": str(mp),
-        "cameras": {side: d.to_json() for side, d in dets.items()},
-    }
-    if "left" in dets and "right" in dets:
-        st = perc.stereo(frames["left"], dets["left"], frames["right"], dets["right"])
-        if st is not None:
-            doc["stereo"] = st.to_json()
-    return doc
+    return {"schema": SCHEMA, "model": str(mp), **ProjectPerception(model)(dict(cap.frames))}
 
 
 def run(args: argparse.Namespace) -> int:

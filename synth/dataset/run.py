@@ -37,7 +37,9 @@ from synth.dataset.worker import (
 
 EXECUTORS = ("serial", "processes", "ray")
 #: what a forced run deletes of an old set (nothing else in the folder is touched)
-_SET_FILES = ("manifest.json", "coco.json", "recording.json", "validation.json")
+_SET_FILES = ("manifest.json", "coco.json", "recording.json", "validation.json", "validation.png")
+#: and the validations of stacks on it (`chameleon validate`: validation-STACK.json, .png)
+_SET_GLOBS = ("validation-*.json", "validation-*.png")
 
 
 class DatasetError(ValueError):
@@ -70,6 +72,9 @@ def prepare(out: Path, job: Job, force: bool) -> set[int]:
         shutil.rmtree(out / MCAP_DIR, ignore_errors=True)
         for name in _SET_FILES:
             (out / name).unlink(missing_ok=True)
+        for pattern in _SET_GLOBS:
+            for p in out.glob(pattern):
+                p.unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     done = complete_samples(out)
     beyond = sorted(i for i in done if i >= job.count)

@@ -153,12 +153,17 @@ def _no_nan(text: str) -> dict:
     return json.loads(text, parse_constant=refuse)
 
 
+def _validations(d) -> dict:
+    """Every validation file in a set's folder, by name, with its bytes."""
+    return {p.name: p.read_bytes() for p in sorted(d.glob("validation*"))}
+
+
 def test_the_project_stack_passes_the_fixed_set(fixed_set, capsys):
     # the gate: measured median 0.026, p95 0.039 deg (max 0.040) on this set (4 samples, 8
     # images, all detected), stereo range error median 0.04 %; 0.1 deg is 2.5x the p95, and
     # a bearing off by a pixel at 6 mm (0.12 deg) fails
     assert main(["validate", str(fixed_set), "--max-bearing-error-deg", "0.1"]) == 0
-    doc = _no_nan((fixed_set / "validation.json").read_text())
+    doc = _no_nan((fixed_set / "validation-project.json").read_text())
     assert doc["schema"] == "chameleon.validation/1" and doc["passed"] is True
     o = doc["overall"]
     assert o["bearing_error_deg"]["median"] <= 0.035 and o["bearing_error_deg"]["p95"] <= 0.05
@@ -174,7 +179,7 @@ def test_the_project_stack_passes_the_fixed_set(fixed_set, capsys):
     assert f"by shape: sphere {seen}, bearing p95 {g['bearing_error_deg']['p95']:.2f} deg" in out
     assert f"by occlusion: unoccluded {seen}" in out  # the fixed set hides nothing
     assert len(doc["images"]) == 8
-    assert (fixed_set / "validation.png").read_bytes()[:4] == b"\x89PNG"
+    assert (fixed_set / "validation-project.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_the_project_stack_on_the_realistic_set(realistic_set):
@@ -183,7 +188,7 @@ def test_the_project_stack_on_the_realistic_set(realistic_set):
     # joints are off the truth), stereo range error median 3.2 %, max 8.5 %; the gate at
     # 0.3 deg is 1.35x the p95, and the bounds below 1.3-1.5x the measured figures
     assert main(["validate", str(realistic_set), "--max-bearing-error-deg", "0.3"]) == 0
-    doc = _no_nan((realistic_set / "validation.json").read_text())
+    doc = _no_nan((realistic_set / "validation-project.json").read_text())
     o = doc["overall"]
     assert set(doc["by"]["realism"]) == {"realistic"}
     assert o["images"] == 8 and o["detection_rate"] == 1.0 and o["false_detections"] == 0
@@ -195,7 +200,7 @@ def test_the_project_stack_on_the_realistic_set(realistic_set):
 
 def test_an_oracle_scores_near_zero_and_sees_no_truth(fixed_set, stacks):
     assert main(["validate", str(fixed_set), "--perception", "val_stacks:oracle"]) == 0
-    o = _no_nan((fixed_set / "validation.json").read_text())["overall"]
+    o = _no_nan((fixed_set / "validation-val_stacks.oracle.json").read_text())["overall"]
     assert o["detection_rate"] == 1.0 and o["false_detections"] == 0
     # the mask centroid of an unoccluded sphere sits within a fraction of a pixel of its
     # projected centre: measured max 0.11 px and 0.013 deg here; ~4x margins
@@ -219,10 +224,10 @@ def test_a_blind_stack_fails_the_gate_and_a_wrong_one_counts_false_detections(
     args = ["validate", str(fixed_set), "--max-bearing-error-deg", "1"]
     assert main([*args, "--perception", "val_stacks:blind"]) == 1
     assert "no true detections" in capsys.readouterr().err
-    o = _no_nan((fixed_set / "validation.json").read_text())["overall"]
+    o = _no_nan((fixed_set / "validation-val_stacks.blind.json").read_text())["overall"]
     assert o["detection_rate"] == 0.0 and o["bearing_error_deg"]["p95"] is None
     assert main([*args, "--perception", "val_stacks:corner"]) == 1
-    o = _no_nan((fixed_set / "validation.json").read_text())["overall"]
+    o = _no_nan((fixed_set / "validation-val_stacks.corner.json").read_text())["overall"]
     assert o["false_detections"] == o["images"]  # the target is never at the corner
 
 
@@ -264,7 +269,7 @@ def test_the_project_stack_with_another_target_model(fixed_set, tmp_path):
     model = tmp_path / "nothing.json"
     model.write_text(json.dumps(doc))
     assert main(["validate", str(fixed_set), "--model", str(model)]) == 0
-    v = _no_nan((fixed_set / "validation.json").read_text())
+    v = _no_nan((fixed_set / "validation-project-nothing.json").read_text())
     assert v["model"] == str(model) and v["overall"]["detection_rate"] == 0.0
     assert v["overall"]["false_detections"] == 0
 
@@ -292,10 +297,10 @@ def test_not_a_set(tmp_path, capsys):
 
 
 def test_records_are_grouped_by_the_targets_shape(tmp_path):
-    from cli.validate_cmd import _groups
+    from evaluation.validation import groups_of
 
     for target, shape in [({"shape": "box"}, "box"), ({}, "unknown"), (None, "unknown")]:
-        g = _groups(tmp_path, "s", {"scene": "flat", "target": target}, "ideal")
+        g = groups_of(tmp_path, "s", {"scene": "flat", "target": target}, "ideal")
         assert g == {"sample": "s", "scene": "flat", "realism": "ideal", "shape": shape}
 
 
@@ -324,11 +329,11 @@ def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
     assert "learned from 200 images" in capsys.readouterr().out  # the set's 100 captures
     assert json.loads(model.read_text())["round_target"] is False
     assert main(["validate", str(d / "val"), "--model", str(model)]) == 0
-    learned = _no_nan((d / "val" / "validation.json").read_text())
+    learned = _no_nan((d / "val" / "validation-project-model.json").read_text())
     assert "note:" not in capsys.readouterr().err
     assert main(["validate", str(d / "val")]) == 0
     assert "include box/cylinder: learn a model" in capsys.readouterr().err
-    packaged = _no_nan((d / "val" / "validation.json").read_text())
+    packaged = _no_nan((d / "val" / "validation-project.json").read_text())
     lo, po = learned["overall"], packaged["overall"]
     assert lo["detection_rate"] >= 0.92 and lo["false_detections"] <= 4
     assert 0.8 <= po["detection_rate"] <= 0.92 and po["false_detections"] <= 6
@@ -366,27 +371,57 @@ def test_a_stacks_malformed_output_is_named_and_nothing_is_written(
 ):
     d = tmp_path / "set"
     shutil.copytree(fixed_set, d)
-    before = (d / "validation.json").read_bytes() if (d / "validation.json").exists() else None
+    before = _validations(d)
     assert main(["validate", str(d), "--perception", f"val_stacks:{stack}"]) == 2
     err = capsys.readouterr().err
     assert words in err and "on samples/000000" in err and "nothing was written" in err
-    after = (d / "validation.json").read_bytes() if (d / "validation.json").exists() else None
-    assert after == before
+    assert _validations(d) == before
 
 
 def test_workers_give_the_serial_validation(fixed_set, stacks, tmp_path, capsys):
     """--workers 2 runs the stack in two processes (each loads it by name) and writes the
     same validation.json byte for byte; a malformed output there stops the run too."""
     assert main(["validate", str(fixed_set)]) == 0
-    serial = (fixed_set / "validation.json").read_bytes()
+    serial = (fixed_set / "validation-project.json").read_bytes()
     d = tmp_path / "set"
     shutil.copytree(fixed_set, d)
-    (d / "validation.json").unlink()
+    for p in d.glob("validation*"):
+        p.unlink()
     assert main(["validate", str(d), "--workers", "2"]) == 0
-    assert (d / "validation.json").read_bytes() == serial
-    (d / "validation.json").unlink()
+    assert (d / "validation-project.json").read_bytes() == serial
+    for p in d.glob("validation*"):
+        p.unlink()
     assert main(["validate", str(d), "--workers", "2", "--perception", "val_stacks:nothing"]) == 2
     assert "returned NoneType, not a dict" in capsys.readouterr().err
-    assert not (d / "validation.json").exists()
+    assert _validations(d) == {}
     assert main(["validate", str(d), "--workers", "0"]) == 2
     assert "--workers must be at least 1" in capsys.readouterr().err
+
+
+def test_two_stacks_write_side_by_side_and_out_names_the_file(fixed_set, stacks, tmp_path, capsys):
+    """Each stack's run has its own default file (the name carries the stack), so a second
+    stack's run leaves the first one's; --out puts it (and the plot beside it) elsewhere."""
+    d = tmp_path / "set"
+    shutil.copytree(fixed_set, d)
+    for p in d.glob("validation*"):
+        p.unlink()
+    assert main(["validate", str(d)]) == 0
+    assert main(["validate", str(d), "--perception", "val_stacks:blind"]) == 0
+    names = {p.name for p in d.glob("validation*")}
+    assert names == {
+        "validation-project.json", "validation-project.png",
+        "validation-val_stacks.blind.json", "validation-val_stacks.blind.png",
+    }  # fmt: skip
+    project = json.loads((d / "validation-project.json").read_text())
+    blind = json.loads((d / "validation-val_stacks.blind.json").read_text())
+    assert project["perception"] == "perception.perception_doc:ProjectPerception"
+    assert blind["perception"] == "val_stacks:blind"
+    assert project["overall"]["detection_rate"] > 0 == blind["overall"]["detection_rate"]
+    out = tmp_path / "elsewhere" / "mine.json"
+    assert main(["validate", str(d), "--perception", "val_stacks:blind", "--out", str(out)]) == 0
+    assert json.loads(out.read_text()) == blind
+    assert out.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
+    assert f"wrote {out} and {out.with_suffix('.png')}" in capsys.readouterr().out
+    assert main(["validate", str(d), "--out", str(tmp_path / "v.txt")]) == 2
+    assert "give a .json file" in capsys.readouterr().err
+    assert not (tmp_path / "v.txt").exists()

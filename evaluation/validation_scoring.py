@@ -1,4 +1,4 @@
-"""Scoring a perception stack's estimates against a set's ground truth (no perception import).
+"""Scoring a perception stack's estimates against a set's ground truth, image by image.
 
 Per image (one camera of one sample), from capture.json's truth and the stack's output in
 the perception.json layout (`chameleon perceive`):
@@ -16,14 +16,16 @@ the perception.json layout (`chameleon perceive`):
   truth mask; px). Where part of the target is hidden the two differ: a stack that
   completes a hidden ball scores on the first, one that reports what it sees on the
   second, and neither error alone says which it does;
-- bearing error: the angle between the detected and the true bearing directions (deg),
-  both from the camera's optical centre in the robot's axes;
-- stereo range error: |range - true range| / true range (%), ranges from the midpoint of
-  the two optical centres, for samples where both eyes detected the target truly.
+- bearing error: `evaluation.figures.bearing_error`, the great-circle angle between the
+  detected and the true line of sight (deg), both from the camera's optical centre in the
+  robot's axes (azimuth right +, elevation up +);
+- stereo range error: `evaluation.figures.range_error_pct` (%), ranges from the midpoint
+  of the two optical centres, for samples where both eyes detected the target truly.
 
-`summarise` reports detection rate (true detections / visible images), false detections,
-and median, 95th percentile and max of each error, overall and by scene, zoom, distance,
-occlusion, realism source and the target's shape.
+Pixel errors are `evaluation.figures.pixel_error_px`. `summarise` reports detection rate
+(true detections / visible images), false detections, and the statistics record
+(`evaluation.figures.stats`: n, rms, mean, median, p95, max) of each error, overall and by
+scene, zoom, distance, occlusion, realism source and the target's shape.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from hw.kinematics import direction_of_bearing
+from evaluation.figures import bearing_error, pixel_error_px, range_error_pct, stats
 from hw.numbers import is_finite_number
 
 GATE_FRACTION = 0.25
@@ -52,12 +54,6 @@ def _bin(value: float, bins) -> str:
         if lo <= value < hi:
             return name
     return bins[-1][2]
-
-
-def _angle_deg(az1: float, el1: float, az2: float, el2: float) -> float:
-    a = direction_of_bearing(math.radians(az1), math.radians(el1))
-    b = direction_of_bearing(math.radians(az2), math.radians(el2))
-    return math.degrees(math.atan2(np.linalg.norm(np.cross(a, b)), float(a @ b)))
 
 
 def stereo_true_range_m(cap: dict) -> float:
@@ -160,32 +156,21 @@ def score_sample(
                 true_dets[side] = True
                 if t["center_px"] is not None:
                     cu, cv = t["center_px"]
-                    rec["pixel_error_px"] = float(math.hypot(u - cu, v - cv))
+                    rec["pixel_error_px"] = pixel_error_px((u, v), (cu, cv))
                 if vc is not None:
-                    rec["visible_pixel_error_px"] = float(math.hypot(u - vc[0], v - vc[1]))
+                    rec["visible_pixel_error_px"] = pixel_error_px((u, v), vc)
                 b, tb = det["bearing_deg"], t["bearing_deg"]
-                rec["bearing_error_deg"] = _angle_deg(
-                    b["azimuth"], b["elevation"], tb["azimuth"], tb["elevation"]
-                )
+                rec["bearing_error_deg"] = bearing_error(
+                    *(math.radians(x) for x in (b["azimuth"], b["elevation"])),
+                    *(math.radians(x) for x in (tb["azimuth"], tb["elevation"])),
+                ).angle_deg
         records.append(rec)
     st = result.get("stereo")
     if st and len(true_dets) == 2:
         r_true = stereo_true_range_m(cap)
-        err = abs(float(st["range_m"]) - r_true) / r_true * 100.0
+        err = range_error_pct(float(st["range_m"]), r_true)
         records[0]["stereo_range_error_pct"] = err  # once per sample, on its first camera
     return records
-
-
-def _stats(values: list[float]) -> dict[str, float | None]:
-    if not values:
-        return {"n": 0, "median": None, "p95": None, "max": None}
-    a = np.asarray(values, float)
-    return {
-        "n": int(a.size),
-        "median": float(np.median(a)),
-        "p95": float(np.percentile(a, 95)),
-        "max": float(a.max()),
-    }
 
 
 def _summary(records: list[dict]) -> dict[str, Any]:
@@ -195,19 +180,20 @@ def _summary(records: list[dict]) -> dict[str, Any]:
     return {
         "images": len(records),
         "visible": len(visible),
+        "true_detections": len(true),
         "detection_rate": len(true) / len(visible) if visible else None,
         "false_detections": sum(r["false_detection"] for r in records),
         "false_detection_rate": (
             sum(r["false_detection"] for r in records) / len(records) if records else None
         ),
-        "pixel_error_px": _stats(
+        "pixel_error_px": stats(
             [r["pixel_error_px"] for r in true if r["pixel_error_px"] is not None]
         ),
-        "visible_pixel_error_px": _stats(
+        "visible_pixel_error_px": stats(
             [r["visible_pixel_error_px"] for r in true if r["visible_pixel_error_px"] is not None]
         ),
-        "bearing_error_deg": _stats([r["bearing_error_deg"] for r in true]),
-        "stereo_range_error_pct": _stats(stereo),
+        "bearing_error_deg": stats([r["bearing_error_deg"] for r in true]),
+        "stereo_range_error_pct": stats(stereo),
     }
 
 

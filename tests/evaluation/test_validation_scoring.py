@@ -3,7 +3,7 @@
 import cv2
 import numpy as np
 
-from synth.dataset.scoring import mask_centroid, score_sample
+from evaluation.validation_scoring import mask_centroid, score_sample
 
 
 def _cap(bbox, center):
