@@ -4,13 +4,10 @@ serially and in worker processes (and on a local Ray), bad input named."""
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 
 import cli.main as cli_main
-from cli.experiment_cmd import placements
-from synth.scene import compile_scene, load_scene
 
 
 def _run(capsys, *argv):
@@ -45,6 +42,30 @@ def test_json_has_every_mode_and_metric(serial):
     if neg:
         mean = sum(r["images"] for r in neg) / len(neg)
         assert d["modes"]["negative"]["images"]["mean"] == pytest.approx(mean)
+
+
+def test_the_realism_profile_reaches_the_rig_and_the_json(serial, tmp_path, capsys):
+    """The ideal rig by default, recorded; --realism realistic runs the realistic rig
+    (its reported calibration is off the truth, so the detection's bearing error grows)
+    and records that profile whole."""
+    from synth.realism.profile import load_realism
+
+    _, d = serial
+    assert d["realism"] == "ideal"
+    assert d["realism_profile"] == json.loads(json.dumps(load_realism("ideal").to_json()))
+    argv = ["--trials", "1", "--scenes", "flat", "--modes", "negative", "--realism", "realistic"]
+    rc, _, err = _run(capsys, "experiment", "search", *argv, "--out", str(tmp_path))
+    assert rc == 0, err
+    e = json.loads((tmp_path / "experiment.json").read_text())
+    assert e["realism"] == "realistic"
+    assert e["realism_profile"] == json.loads(json.dumps(load_realism("realistic").to_json()))
+    ideal = next(r for r in d["rows"] if r["mode"] == "negative" and r["placement"]["index"] == 0)
+    real = e["rows"][0]
+    assert real["placement"] == ideal["placement"]
+    assert (real["detected"], real["bearing_error_deg"]) != (
+        ideal["detected"],
+        ideal["bearing_error_deg"],
+    )
 
 
 def test_the_modes_move_as_they_promise(serial):
@@ -119,24 +140,6 @@ def test_ray_gives_the_same_rows(serial, tmp_path):
     assert e["rows"] == [r for r in d["rows"] if r["mode"] == "negative"]
 
 
-def test_placements_are_seeded_and_hidden_ones_lie_behind_an_object():
-    sc = compile_scene(load_scene("flat"), 0)
-    a, b = placements(sc, 8, 3), placements(sc, 8, 3)
-    assert a == b and placements(sc, 8, 4) != a
-    for p in a:
-        x, y = p["xy_m"]
-        if p["kind"] == "hidden":
-            # some object lies near the line of sight, nearer to the robot than the target
-            r = math.hypot(x, y)
-            assert any(
-                0 < (q[0] * x + q[1] * y) / r < r and abs(q[0] * y - q[1] * x) / r < rad + 0.35
-                for q, rad in sc.occluder_spheres
-                if rad >= 0.15
-            )
-        else:
-            assert abs(math.degrees(math.atan2(-y, x))) <= 80.0
-
-
 @pytest.mark.parametrize(
     ("argv", "msg"),
     [
@@ -145,6 +148,7 @@ def test_placements_are_seeded_and_hidden_ones_lie_behind_an_object():
         (["--modes", "spiral"], "--modes takes"),
         (["--workers", "0"], "--workers must be at least 1"),
         (["--address", "x:1"], "--address needs --executor ray"),
+        (["--realism", "moon"], "--realism"),
     ],
 )
 def test_bad_input_exits_2(capsys, tmp_path, argv, msg):

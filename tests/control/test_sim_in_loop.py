@@ -23,7 +23,7 @@ import os
 import numpy as np
 import pytest
 
-from cli.experiment_cmd import placements
+from evaluation.experiment import placements
 from control.mission import Mission, MissionConfig
 from evaluation.mission_scoring import FrameTruths, evaluate, score_mission
 from hw.errors import FrameTimeout

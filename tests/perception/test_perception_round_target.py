@@ -107,7 +107,7 @@ def _hidden_views(scene: str, n_placements: int = 20):
     random offset, at the search zoom (6 mm), 9 and 12 mm."""
     from perception_renders import capture_with_truth
 
-    from cli.experiment_cmd import placements
+    from evaluation.experiment import placements
     from synth.ground_truth import TruthRequest
     from synth.scene import compile_scene, load_scene, target_rest_position
     from synth.sim_rig import SimRig

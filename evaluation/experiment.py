@@ -1,0 +1,305 @@
+"""The search experiment (`chameleon experiment search`): the three search modes over the
+same seeded target placements on both scenes, the paper's comparison (Sec. 5: negatively
+correlated eyes need about half the rotations and images of synchronous search).
+
+Each trial is one search-only mission (`MissionConfig(search_only=True)`) on a fresh
+simulated rig: the target is placed, the robot searches (scans all round, shifting its
+vantage point when nothing is found) until it detects the target or the budget runs out.
+Trials are independent, so they run serially, in local processes (`--workers K`) or on a
+Ray cluster (`--executor ray`), and give the same numbers whichever way.
+
+Placements (seeded): inside the search ROI ahead (azimuth -80..80 deg), alternately near
+(3-6 m) and far (6-11 m), and every fourth one hidden behind an object of the scene (1.2-2.5
+m beyond it on the line from the robot, off the line by up to 0.3 m).
+
+The rig is the simulated rig under a realism profile (`--realism`, default ideal: the
+comparison is of the search plans' geometry); the profile is recorded in experiment.json.
+Per trial the detection's bearing error is `evaluation.figures.bearing_error` (great circle,
+deg); per mode each metric over the detected trials is the statistics record of
+`evaluation.figures.stats` with the trials' spread `std` beside it (docs/formats/experiment.md).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from evaluation.figures import bearing_error, stats
+from hw.atomic_io import write_bytes_atomic, write_text_atomic
+
+SCHEMA = "chameleon.experiment.search/1"
+MODES = ("negative", "synchronous", "fixed")
+SCENES = ("flat", "sand")
+METRICS = (
+    "time_to_detect_s",
+    "body_rotations",
+    "neck_rotations",
+    "eye_rotations",
+    "images",
+    "rotations",
+    "servo_travel_deg",
+    "body_travel_deg",
+    "bearing_error_deg",
+)
+
+
+def placements(compiled, n: int, seed: int) -> list[dict]:
+    """`n` seeded target placements (world x, y m) for a compiled scene."""
+    rng = np.random.default_rng([seed, 11])
+    hide = [(np.asarray(p, float)[:2], r) for p, r in compiled.occluder_spheres if r >= 0.15]
+    hide = [(p, r) for p, r in hide if 2.5 < np.linalg.norm(p) < 9.0]
+    out = []
+    for i in range(n):
+        for _ in range(100):
+            if i % 4 == 3 and hide:
+                p, r = hide[int(rng.integers(len(hide)))]
+                u = p / np.linalg.norm(p)
+                side = np.array([-u[1], u[0]]) * rng.uniform(-0.3, 0.3)
+                xy = p + u * rng.uniform(1.2, 2.5) + side
+                kind = "hidden"
+            else:
+                az = math.radians(rng.uniform(-80.0, 80.0))
+                rr = rng.uniform(3.0, 6.0) if i % 2 == 0 else rng.uniform(6.0, 11.0)
+                xy = np.array([rr * math.cos(az), -rr * math.sin(az)])
+                kind = "near" if i % 2 == 0 else "far"
+            if all(
+                np.linalg.norm(xy - np.asarray(q, float)[:2]) > r + 0.35
+                for q, r in compiled.occluder_spheres
+            ):
+                break
+        out.append({"index": i, "kind": kind, "xy_m": [float(xy[0]), float(xy[1])]})
+    return out
+
+
+def run_trial(task: dict) -> dict:
+    """One search-only mission's row; `task`: scene, mode, placement, seed, budget_s and
+    realism (a RealismProfile)."""
+    from control.mission import Mission, MissionConfig
+    from evaluation.mission_scoring import FrameTruths
+    from synth.scene import target_rest_position
+    from synth.sim_rig import SimRig
+
+    rig = SimRig(
+        scene=task["scene"], resolution="320x240", seed=task["seed"], realism=task["realism"]
+    )
+    try:
+        rig.set_target(target_rest_position(rig.scene, *task["placement"]["xy_m"]))
+        cfg = MissionConfig(
+            search_mode=task["mode"], search_only=True, search_budget_s=task["budget_s"]
+        )
+        log = Mission(rig.rig_view(), cfg).run()
+        truths = FrameTruths.from_sim(rig, log)
+        tot = log.search_totals()
+        row = {
+            "scene": task["scene"],
+            "mode": task["mode"],
+            "placement": task["placement"],
+            "detected": bool(tot["detected"]),
+            "time_to_detect_s": tot["time_to_detect_s"],
+            "body_rotations": tot["body_rotations"],
+            "neck_rotations": tot["neck_rotations"],
+            "eye_rotations": tot["eye_rotations"],
+            "images": tot["images"],
+            "rotations": tot["body_rotations"] + tot["neck_rotations"] + tot["eye_rotations"],
+            "servo_travel_deg": tot["neck_travel_deg"] + tot["eye_travel_deg"],
+            "body_travel_deg": tot["body_travel_deg"],
+            "vantage_shifts": tot["vantage_shifts"],
+            "bearing_error_deg": None,
+        }
+        det = log.detection
+        if det is not None:
+            t = truths.get(det.camera, det.stamp_s, det.seq)
+            if t is not None and t.target.visible:
+                row["bearing_error_deg"] = bearing_error(
+                    det.azimuth_rad, det.elevation_rad, t.target.azimuth_rad, t.target.elevation_rad
+                ).angle_deg
+        return row
+    finally:
+        rig.close()
+
+
+def execute(tasks: list[dict], executor: str, workers: int, address: str | None) -> list[dict]:
+    """Every task's row, in order, on `executor` (serial, processes: `workers` local
+    processes, ray: a local Ray on loopback with `workers` CPUs, or the cluster at
+    `address`); the same rows whichever."""
+    if executor == "serial":
+        return [run_trial(t) for t in tasks]
+    if executor == "processes":
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: a forked child inherits the parent's renderer and threads
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            return list(pool.map(run_trial, tasks))
+    from synth.ray_local import ray_session
+
+    with ray_session(address, num_cpus=None if address else workers) as ray:
+        remote = ray.remote(num_cpus=1)(run_trial)
+        return ray.get([remote.remote(t) for t in tasks])
+
+
+def metric_record(values: list[float | None]) -> dict:
+    """The statistics record (`evaluation.figures.stats`: n, rms, mean, median, p95, max)
+    of the values that are not None, with `std` beside it: their population standard
+    deviation, the spread across trials the plot's error bars show (None when empty)."""
+    a = [float(v) for v in values if v is not None]
+    return {**stats(a), "std": float(np.std(a)) if a else None}
+
+
+def summarise(rows: list[dict]) -> dict:
+    """{"modes": {mode: {"trials", "detected", "detection_rate", metric: record}},
+    "by_scene": {scene: {mode: ...}}, "negative_over_synchronous": {metric: ratio of the
+    means}}; each record is `metric_record` over the detected trials."""
+
+    def block(rs: list[dict]) -> dict:
+        det = [r for r in rs if r["detected"]]
+        b = {
+            "trials": len(rs),
+            "detected": len(det),
+            "detection_rate": len(det) / len(rs) if rs else None,
+        }
+        for m in METRICS:
+            b[m] = metric_record([r[m] for r in det])
+        return b
+
+    modes = sorted({r["mode"] for r in rows}, key=MODES.index)
+    scenes = sorted({r["scene"] for r in rows})
+    out = {"modes": {m: block([r for r in rows if r["mode"] == m]) for m in modes}}
+    out["by_scene"] = {
+        s: {m: block([r for r in rows if r["mode"] == m and r["scene"] == s]) for m in modes}
+        for s in scenes
+    }
+    neg, syn = out["modes"].get("negative"), out["modes"].get("synchronous")
+    if neg and syn:
+        ratio = {}
+        for m in (
+            "images",
+            "rotations",
+            "neck_rotations",
+            "eye_rotations",
+            "servo_travel_deg",
+            "time_to_detect_s",
+        ):
+            a, b = neg[m]["mean"], syn[m]["mean"]
+            ratio[m] = a / b if a is not None and b else None
+        out["negative_over_synchronous"] = ratio
+    return out
+
+
+def plot_png(summary: dict) -> bytes:
+    """The experiment's plot (PNG bytes): each metric's mean and std per mode, and the
+    detection rates."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    shown = (
+        "time_to_detect_s",
+        "images",
+        "body_rotations",
+        "neck_rotations",
+        "eye_rotations",
+        "servo_travel_deg",
+        "bearing_error_deg",
+    )
+    modes = list(summary["modes"])
+    fig, axes = plt.subplots(1, len(shown) + 1, figsize=(2.1 * (len(shown) + 1), 2.8))
+    cols = {"negative": "#4c72b0", "synchronous": "#dd8452", "fixed": "#55a868"}
+    for ax, m in zip(axes, shown, strict=False):
+        means = [summary["modes"][k][m]["mean"] or 0.0 for k in modes]
+        stds = [summary["modes"][k][m]["std"] or 0.0 for k in modes]
+        ax.bar(range(len(modes)), means, yerr=stds, color=[cols[k] for k in modes], capsize=3)
+        ax.set_xticks(range(len(modes)), [k[:4] for k in modes], fontsize=7)
+        ax.set_title(m.replace("_", " "), fontsize=7)
+        ax.tick_params(labelsize=7)
+    ax = axes[-1]
+    rates = [summary["modes"][k]["detection_rate"] or 0.0 for k in modes]
+    ax.bar(range(len(modes)), rates, color=[cols[k] for k in modes])
+    ax.set_xticks(range(len(modes)), [k[:4] for k in modes], fontsize=7)
+    ax.set_ylim(0, 1.05)
+    ax.set_title("detection rate", fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def tasks_of(
+    scenes: list[str],
+    modes: list[str],
+    trials: int,
+    seed: int,
+    budget_s: float,
+    realism,
+) -> list[dict]:
+    """The trials: each scene's `placements`, each searched in every mode."""
+    from synth.scene import compile_scene, load_scene
+
+    tasks = []
+    for s in scenes:
+        for pl in placements(compile_scene(load_scene(s), seed), trials, seed):
+            for m in modes:
+                tasks.append(
+                    {
+                        "scene": s,
+                        "mode": m,
+                        "placement": pl,
+                        "seed": seed,
+                        "budget_s": budget_s,
+                        "realism": realism,
+                    }
+                )
+    return tasks
+
+
+def search_experiment(
+    out: str | Path,
+    scenes: list[str],
+    modes: list[str],
+    trials: int = 20,
+    seed: int = 0,
+    budget_s: float = 60.0,
+    realism: str = "ideal",
+    executor: str = "serial",
+    workers: int = 1,
+    address: str | None = None,
+) -> dict:
+    """Run the experiment and write OUT/experiment.json (the returned document),
+    OUT/experiment.png and OUT/report.html. `realism`: a preset's name or a profile file."""
+    from evaluation.report_html import experiment_report
+    from synth.realism.profile import load_realism
+
+    profile = load_realism(realism)
+    tasks = tasks_of(scenes, modes, trials, seed, budget_s, profile)
+    t0 = time.perf_counter()
+    rows = execute(tasks, executor, workers, address)
+    wall = time.perf_counter() - t0
+    summary = summarise(rows)
+    doc = {
+        "schema": SCHEMA,
+        "trials_per_scene": trials,
+        "seed": seed,
+        "scenes": scenes,
+        "budget_s": budget_s,
+        "realism": profile.name,
+        "realism_profile": profile.to_json(),
+        **summary,
+        "rows": rows,
+        "benchmark": {"wall_s": wall, "executor": executor, "workers": workers},
+    }
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "experiment.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
+    png = plot_png(summary)
+    write_bytes_atomic(out / "experiment.png", png)
+    write_text_atomic(out / "report.html", experiment_report(doc, png))
+    return doc
