@@ -131,6 +131,15 @@ def test_instance_and_semantic_masks_agree_with_depth_and_legend(profile, reques
             assert np.array_equal(sem, lut[ids])
 
 
+def test_every_capture_json_conforms_to_its_schema(dataset):
+    from tests.docs.schema_check import assert_conforms
+
+    caps = sorted(dataset.glob("samples/*/capture.json"))
+    assert len(caps) == N
+    for p in caps:
+        assert_conforms(json.loads(p.read_text()), "capture")
+
+
 def test_camera_info_matches_capture_json(dataset):
     sdir = dataset / "samples" / "000000"
     cap = json.loads((sdir / "capture.json").read_text())

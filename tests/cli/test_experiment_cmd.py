@@ -44,6 +44,16 @@ def test_json_has_every_mode_and_metric(serial):
         assert d["modes"]["negative"]["images"]["mean"] == pytest.approx(mean)
 
 
+def test_experiment_json_conforms_to_its_schema(serial):
+    from tests.docs.schema_check import assert_conforms, assert_rejects
+
+    _, d = serial
+    assert_conforms(d, "experiment")
+    assert_rejects(d, "experiment", ["rows", 0, "mode"], "spiral")
+    assert_rejects(d, "experiment", ["modes", "negative", "images", "std"], delete=True)
+    assert_rejects(d, "experiment", ["realism"], delete=True)
+
+
 def test_the_realism_profile_reaches_the_rig_and_the_json(serial, tmp_path, capsys):
     """The ideal rig by default, recorded; --realism realistic runs the realistic rig
     (its reported calibration is off the truth, so the detection's bearing error grows)

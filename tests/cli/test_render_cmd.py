@@ -89,6 +89,15 @@ def test_files_and_schema(capture):
         assert depth[v, u] / 1000 == pytest.approx((t["range_m"] - 0.15) * ray[2], abs=0.01)
 
 
+def test_capture_json_conforms_to_its_schema(capture):
+    from tests.docs.schema_check import assert_conforms, assert_rejects
+
+    _, doc = capture
+    assert_conforms(doc, "capture")
+    assert_rejects(doc, "capture", ["cameras", "left", "K"], [[1.0, 0.0], [0.0, 1.0]])
+    assert_rejects(doc, "capture", ["joints", "pan_deg", "left"], delete=True)
+
+
 def test_capture_json_projects_with_cv2(capture):
     _, doc = capture
     spec = RigSpec()

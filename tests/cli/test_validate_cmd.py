@@ -165,6 +165,11 @@ def test_the_project_stack_passes_the_fixed_set(fixed_set, capsys):
     assert main(["validate", str(fixed_set), "--max-bearing-error-deg", "0.1"]) == 0
     doc = _no_nan((fixed_set / "validation-project.json").read_text())
     assert doc["schema"] == "chameleon.validation/1" and doc["passed"] is True
+    from tests.docs.schema_check import assert_conforms, assert_rejects
+
+    assert_conforms(doc, "validation")
+    assert_rejects(doc, "validation", ["images", 0, "zoom"], "6 mm")
+    assert_rejects(doc, "validation", ["overall", "bearing_error_deg", "rms"], delete=True)
     o = doc["overall"]
     assert o["bearing_error_deg"]["median"] <= 0.035 and o["bearing_error_deg"]["p95"] <= 0.05
     assert o["stereo_range_error_pct"]["median"] <= 0.1

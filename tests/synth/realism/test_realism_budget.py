@@ -3,6 +3,8 @@ the plot, and the ideal case's stereo world error within what a detection pixel 
 
 import json
 
+import pytest
+
 from cli.main import main
 
 
@@ -11,6 +13,10 @@ def test_budget_one_trial(tmp_path, capsys):
     assert main(["budget", "--scene", "flat", "--trials", "1", "--out", str(out)]) == 0
     doc = json.loads((out / "budget.json").read_text())
     assert doc["schema"] == "chameleon.budget/1" and doc["trials"] == 1
+    from tests.docs.schema_check import assert_conforms, assert_rejects
+
+    assert_conforms(doc, "budget")
+    assert_rejects(doc, "budget", ["sources", "ideal", "bearing_deg", "p95"], delete=True)
     src = doc["sources"]
     assert list(src)[0] == "ideal" and list(src)[-1] == "all"
     assert {"joints", "commands", "lens", "calibration", "exposure", "body"} <= set(src)
@@ -20,6 +26,9 @@ def test_budget_one_trial(tmp_path, capsys):
             "world_after_drive_m",
         }  # fmt: skip
     assert src["ideal"]["world_m"]["n"] == 1 and src["ideal"]["world_m"]["rms"] < 0.5
+    # one trial: every statistic of a single value is that value
+    w = src["ideal"]["world_m"]
+    assert w["rms"] == pytest.approx(w["max"]) == w["mean"] == w["median"] == w["p95"]
     # slip and drift move the target's world position after the drive, not before it
     assert src["body"]["world_m"] == src["ideal"]["world_m"]
     assert src["body"]["world_after_drive_m"]["rms"] > src["ideal"]["world_after_drive_m"]["rms"]
