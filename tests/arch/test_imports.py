@@ -1,6 +1,7 @@
 """The architecture's one-way imports, checked on the source and in fresh interpreters."""
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -172,3 +173,122 @@ def test_the_rig_view_exposes_no_path_to_the_simulator(tmp_path):
     assert _reachable(frames, _is_simulator) == []
     assert _reachable(view.readings(), _is_simulator) == []
     sim.close()
+
+
+# --- no figure is computed in cli ----------------------------------------------------------
+#
+# The rule, precisely: a cli module (1) imports nothing from evaluation.figures (its
+# functions compute figures; cli prints what evaluation computed), (2) calls none of the
+# statistics and error geometry figures are made of (`FIGURE_CALLS`, however numpy, math
+# or statistics is imported or aliased), and (3) defines no function named like a
+# figure's helper (`FIGURE_NAMES`: _stats, _summary, _angle_deg, *_error ...). The
+# benchmark commands (cli/bench_*.py) may take statistics of their own timings (a speed,
+# not a figure scored against truth), and only those.
+
+FIGURE_CALLS = {
+    *(f"numpy.{f}" for f in ("percentile", "quantile", "median", "std", "var", "hypot")),
+    *(f"numpy.{f}" for f in ("nanpercentile", "nanmedian", "arccos", "arctan2")),
+    "numpy.linalg.norm",
+    *(f"math.{f}" for f in ("hypot", "acos", "atan2", "dist")),
+    *(f"statistics.{f}" for f in ("mean", "fmean", "median", "pstdev", "stdev", "quantiles")),
+}
+TIMING_CALLS = {c for c in FIGURE_CALLS if c.startswith("statistics.")}
+FIGURE_NAMES = re.compile(
+    r"^_?(stat|stats|summary|summarise|summarize|rms|angle_deg|\w+_error(_\w+)?)$"
+)
+#: cli modules another change of issue 18 empties (the mission's scoring): each entry says
+#: which; delete it once that change is in
+PENDING = {"mission_rig.py": "helper 'mission' moves its _stats into evaluation"}
+
+
+def _dotted(node: ast.AST, names: dict[str, str]) -> str | None:
+    """The dotted name a call's function resolves to through the module's imports."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name) or node.id not in names:
+        return None
+    return ".".join([names[node.id], *reversed(parts)])
+
+
+def figure_computations(source: str, bench: bool = False) -> list[str]:
+    """Where `source` (a cli module) computes a figure by the rule above, as
+    'line N: what'; `bench` for a benchmark command (its timings' statistics allowed)."""
+    tree = ast.parse(source)
+    names: dict[str, str] = {}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("evaluation.figures"):
+                    found.append(f"line {node.lineno}: imports {a.name}")
+                # `import a.b` binds a; `import a.b as c` binds c to a.b
+                bound = a.asname or a.name.split(".")[0]
+                names[bound] = a.name if a.asname else bound
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for a in node.names:
+                full = f"{node.module}.{a.name}"
+                if full.startswith("evaluation.figures"):
+                    found.append(f"line {node.lineno}: imports {full}")
+                names[a.asname or a.name] = full
+    allowed = TIMING_CALLS if bench else set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            name = _dotted(node.func, names)
+            if name in FIGURE_CALLS - allowed:
+                found.append(f"line {node.lineno}: calls {name}")
+        elif isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            if FIGURE_NAMES.match(node.name):
+                found.append(f"line {node.lineno}: defines {node.name}()")
+    return sorted(set(found), key=lambda s: int(s.split()[1].rstrip(":")))
+
+
+def test_no_cli_module_computes_a_figure():
+    bad = {}
+    for path in sorted((ROOT / "cli").glob("*.py")):
+        if path.name in PENDING:
+            continue
+        hits = figure_computations(path.read_text(), bench=path.name.startswith("bench_"))
+        if hits:
+            bad[path.name] = hits
+    assert not bad, (
+        f"cli modules compute figures (move the computation into evaluation and print "
+        f"what it returns): {bad}"
+    )
+
+
+@pytest.mark.parametrize(
+    ("code", "hit"),
+    [
+        ("from evaluation.figures import stats\n", "imports evaluation.figures.stats"),
+        ("from evaluation import figures\n", "imports evaluation.figures"),
+        ("import evaluation.figures as f\n", "imports evaluation.figures"),
+        ("import numpy as np\nx = np.percentile([1], 95)\n", "calls numpy.percentile"),
+        ("import numpy\nx = numpy.linalg.norm([3, 4])\n", "calls numpy.linalg.norm"),
+        ("from numpy.linalg import norm as n\nx = n([3, 4])\n", "calls numpy.linalg.norm"),
+        ("import math as m\nx = m.hypot(3, 4)\n", "calls math.hypot"),
+        ("from math import acos\nx = acos(1.0)\n", "calls math.acos"),
+        ("import statistics\nx = statistics.median([1])\n", "calls statistics.median"),
+        ("def _stats(v):\n    return v\n", "defines _stats()"),
+        ("def bearing_error_deg(a, b):\n    return a - b\n", "defines bearing_error_deg()"),
+        ("def _angle_deg(a, b):\n    return a - b\n", "defines _angle_deg()"),
+    ],
+)
+def test_the_figure_rule_catches_a_deliberately_bad_module(tmp_path, code, hit):
+    bad = tmp_path / "bad_cmd.py"
+    bad.write_text('"""A cli module that computes a figure."""\n' + code)
+    hits = figure_computations(bad.read_text())
+    assert len(hits) == 1 and hits[0].endswith(hit), hits
+
+
+def test_the_figure_rule_lets_printing_and_timing_be():
+    ok = (
+        "import math\nimport statistics\nimport numpy as np\n"
+        "from evaluation.experiment import search_experiment\n"
+        "def _print_summary(doc):\n    print(f\"{math.degrees(doc['x']):.2f}\", np.asarray([1]))\n"
+    )
+    assert figure_computations(ok) == []
+    timing = "import statistics\nt = statistics.median([0.1, 0.2])\n"
+    assert figure_computations(timing, bench=True) == []
+    assert figure_computations(timing) == ["line 2: calls statistics.median"]

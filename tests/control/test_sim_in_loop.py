@@ -23,8 +23,8 @@ import os
 import numpy as np
 import pytest
 
-from evaluation.experiment import placements
 from control.mission import Mission, MissionConfig
+from evaluation.experiment import placements
 from evaluation.mission_scoring import FrameTruths, evaluate, score_mission
 from hw.errors import FrameTimeout
 from hw.interface import Rig, RigWrapper, rig_view
