@@ -55,8 +55,9 @@ def main() -> None:
         load0 = os.getloadavg()[0]
         walls, docs = {}, {}
         for k in (1, 2):
-            walls[k] = _chameleon("validate", str(s), "--workers", str(k), *model)
-            docs[k] = (s / "validation.json").read_bytes()
+            out = ["--out", str(s / f"validation-{k}.json")]  # each run its own file
+            walls[k] = _chameleon("validate", str(s), "--workers", str(k), *model, *out)
+            docs[k] = Path(out[1]).read_bytes()
         print(
             json.dumps(
                 {

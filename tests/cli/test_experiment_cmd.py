@@ -114,8 +114,8 @@ def test_processes_give_the_same_rows(serial, tmp_path, capsys):
 @pytest.mark.slow
 def test_ray_gives_the_same_rows(serial, tmp_path):
     """`--executor ray` as a user runs it: its own process (so no Ray state of another test
-    in this interpreter leaks in), a local Ray on loopback with HOME and its temp files
-    under the test's folder."""
+    in this interpreter leaks in), a local Ray the command starts on loopback, HOME under
+    the test's folder and its session files in a short folder of the run."""
     pytest.importorskip("ray")
     import os
     import shutil
@@ -127,14 +127,10 @@ def test_ray_gives_the_same_rows(serial, tmp_path):
     root = Path(__file__).resolve().parents[2]
     # Ray's sockets live under its temp dir, whose path must stay short (AF_UNIX: 107 bytes)
     short = tempfile.mkdtemp(prefix="rx", dir="/tmp")
-    env = dict(
-        os.environ,
-        PYTHONPATH=str(root),
-        HOME=str(tmp_path),  # Ray writes $HOME/.ray
-        RAY_TMPDIR=short,
-        RAY_USAGE_STATS_ENABLED="0",
-        RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER="0",  # loopback only
-    )
+    # no RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER here: the command keeps its Ray on loopback
+    # itself (synth.ray_local, whose test checks the sockets)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env.update(PYTHONPATH=str(root), HOME=str(tmp_path), RAY_TMPDIR=short)  # $HOME/.ray
     _, d = serial
     argv = ["--trials", "2", "--scenes", "flat", "--modes", "negative", "--executor", "ray"]
     try:

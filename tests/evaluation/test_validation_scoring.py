@@ -1,7 +1,10 @@
 """Scoring detections against a set's truth: which detections count as true."""
 
+import math
+
 import cv2
 import numpy as np
+import pytest
 
 from evaluation.validation_scoring import mask_centroid, score_sample
 
@@ -61,3 +64,17 @@ def test_a_detection_is_scored_against_the_visible_part_too():
     assert abs(rec["pixel_error_px"] - 50.0) < 1e-12
     (rec,) = score_sample(cap, _det(10.0, 20.0), {})  # no mask: not scored
     assert rec["visible_pixel_error_px"] is None
+
+
+def test_the_bearing_error_is_the_great_circle_angle():
+    # at elevation 60 deg an azimuth step of 1 deg spans a small circle of radius cos 60:
+    # the chord is 2 cos(60) sin(0.5 deg), the great-circle angle 2 asin of half of it
+    # (about 0.5 deg), not the 1 deg of the components' hypot
+    cap = _cap([0, 10, 20, 30], [10.0, 20.0])
+    cap["cameras"]["left"]["target"]["bearing_deg"] = {"azimuth": 0.0, "elevation": 60.0}
+    det = _det(10.0, 20.0)
+    det["cameras"]["left"]["bearing_deg"] = {"azimuth": 1.0, "elevation": 60.0}
+    (rec,) = score_sample(cap, det, {})
+    want = math.degrees(2 * math.asin(math.cos(math.radians(60)) * math.sin(math.radians(0.5))))
+    assert rec["true_detection"] and abs(want - 0.5) < 1e-3
+    assert rec["bearing_error_deg"] == pytest.approx(want, rel=1e-9)
