@@ -5,8 +5,9 @@ correlated eyes need about half the rotations and images of synchronous search).
 Each trial is one search-only mission (`MissionConfig(search_only=True)`) on a fresh
 simulated rig: the target is placed, the robot searches (scans all round, shifting its
 vantage point when nothing is found) until it detects the target or the budget runs out.
-Trials are independent, so they run serially, in local processes (`--workers K`) or on a
-Ray cluster (`--executor ray`), and give the same numbers whichever way.
+Trials are independent, so they run serially, in local processes (`--workers K`) or on Ray
+(`--executor ray`: a local Ray on 127.0.0.1 through `synth.ray_local`, or the cluster at
+`--address`), and give the same numbers whichever way.
 
 Placements (seeded): inside the search ROI ahead (azimuth -80..80 deg), alternately near
 (3-6 m) and far (6-11 m), and every fourth one hidden behind an object of the scene (1.2-2.5
