@@ -10,7 +10,6 @@ sample i is the same: it depends on (seed, i) alone.
 
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 import time
@@ -38,7 +37,9 @@ from synth.dataset.worker import (
 
 EXECUTORS = ("serial", "processes", "ray")
 #: what a forced run deletes of an old set (nothing else in the folder is touched)
-_SET_FILES = ("manifest.json", "coco.json", "recording.json", "validation.json")
+_SET_FILES = ("manifest.json", "coco.json", "recording.json", "validation.json", "validation.png")
+#: and the validations of stacks on it (`chameleon validate`: validation-STACK.json, .png)
+_SET_GLOBS = ("validation-*.json", "validation-*.png")
 
 
 class DatasetError(ValueError):
@@ -71,6 +72,9 @@ def prepare(out: Path, job: Job, force: bool) -> set[int]:
         shutil.rmtree(out / MCAP_DIR, ignore_errors=True)
         for name in _SET_FILES:
             (out / name).unlink(missing_ok=True)
+        for pattern in _SET_GLOBS:
+            for p in out.glob(pattern):
+                p.unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)
     done = complete_samples(out)
     beyond = sorted(i for i in done if i >= job.count)
@@ -175,37 +179,29 @@ class _ActorBody:
 
 
 def _run_ray(job, units, done_cb, workers: int, address: str | None) -> None:
+    """K actors on a local Ray (loopback only) or, with `address`, on that cluster."""
+    from synth.ray_local import RayMissing, ray_session
+
     try:
-        import ray
-    except ImportError:
-        raise DatasetError(
-            "--executor ray needs Ray: pip install 'chameleon-rig[ray]' (ray==2.60.0)"
-        ) from None
-    started = False
-    if not ray.is_initialized():
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False)
-        started = True
-    try:
-        Actor = ray.remote(max_restarts=2, max_task_retries=2, num_cpus=1)(_ActorBody)
-        actors = [Actor.remote(job) for _ in range(max(1, min(workers, len(units))))]
-        queue = list(units)
-        running: dict[Any, Any] = {}
-        for a in actors:
-            if queue:
-                running[a.make_unit.remote(queue.pop(0))] = a
-        while running:
-            ready, _ = ray.wait(list(running), num_returns=1)
-            for ref in ready:
-                a = running.pop(ref)
-                done_cb(ray.get(ref))
+        with ray_session(address) as ray:
+            Actor = ray.remote(max_restarts=2, max_task_retries=2, num_cpus=1)(_ActorBody)
+            actors = [Actor.remote(job) for _ in range(max(1, min(workers, len(units))))]
+            queue = list(units)
+            running: dict[Any, Any] = {}
+            for a in actors:
                 if queue:
                     running[a.make_unit.remote(queue.pop(0))] = a
-        for a in actors:
-            ray.kill(a)
-    finally:
-        if started:
-            ray.shutdown()
+            while running:
+                ready, _ = ray.wait(list(running), num_returns=1)
+                for ref in ready:
+                    a = running.pop(ref)
+                    done_cb(ray.get(ref))
+                    if queue:
+                        running[a.make_unit.remote(queue.pop(0))] = a
+            for a in actors:
+                ray.kill(a)
+    except RayMissing as exc:
+        raise DatasetError(f"--executor ray {exc}") from None
 
 
 # --- progress ----------------------------------------------------------------------------
