@@ -1,4 +1,4 @@
-"""The search model (MODEL.md section 1; paper Eqs. 2-6): how many positions and where.
+"""The search model (docs/models.md section 1; paper Eqs. 2-6): how many positions and where.
 
 A region of interest (ROI) of width `roi_h` and height `roi_v` is scanned with images of
 field of view alpha x beta that overlap their neighbours by `overlap`. All angles are in

@@ -5,7 +5,7 @@ and both lenses (names from `hw.interface.JOINTS`; radians, focal lengths in mm;
 +, tilt up +, the paper's signs) with the cameras that take an image there. Angles are
 about the robot's straight-ahead, level direction; a camera's net azimuth is neck + pan.
 
-How a plan is made (MODEL.md section 1):
+How a plan is made (docs/models.md section 1):
 
 - negative correlation, both eyes: the exact decomposition (pans fixed at
   -/+ (c_1 + c_r) / 2, only the neck steps) when it fits the joint limits; otherwise

@@ -1,4 +1,4 @@
-"""Horizontal field-of-view sizes of the two-camera rig (MODEL.md section 2; paper Eqs. 7, 9).
+"""Horizontal field-of-view sizes of the two-camera rig (docs/models.md section 2; paper Eqs. 7, 9).
 
 Plane geometry, horizontal plane of the rig: x to the right, z forward (depth), the two
 optical centres on the baseline z = 0 at x = -l/2 (left) and x = +l/2 (right). A camera

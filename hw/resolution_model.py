@@ -1,4 +1,4 @@
-"""Spatial resolution of the two-camera rig (MODEL.md section 3; paper Eqs. 8 and 10).
+"""Spatial resolution of the two-camera rig (docs/models.md section 3; paper Eqs. 8 and 10).
 
 Same plane as `hw.fov_model`: x right, z forward, optical centres at x = -l/2 (left) and
 x = +l/2 (right) on z = 0; each camera's axis is turned `outward_rad` outward in the

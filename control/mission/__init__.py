@@ -1,4 +1,4 @@
-"""The closed-loop mission: SEARCH -> ALIGN -> ZOOM -> TRACK (MODEL.md section 4), with
+"""The closed-loop mission: SEARCH -> ALIGN -> ZOOM -> TRACK (docs/models.md section 4), with
 SHIFT (a new vantage point) when a search finds nothing and TRACK -> SEARCH when the
 target is lost.
 

@@ -5,7 +5,7 @@ turns by `search_turn_rad` and the second covers what the first did not (the res
 circle plus an overlap at each side), so no band of azimuth is left unseen. The scan's
 eye motion is the search mode's:
 
-- negative: the eyes negatively correlated (`control.search_planner`, MODEL.md section 1);
+- negative: the eyes negatively correlated (`control.search_planner`, docs/models.md section 1);
 - synchronous: both eyes on the same slot, as a person looks;
 - fixed: the eyes fixed forward (neck and pans at 0, the plan's tilt), the body turning
   to each slot of the synchronous plan.

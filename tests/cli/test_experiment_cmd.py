@@ -55,7 +55,7 @@ def test_the_modes_move_as_they_promise(serial):
         assert fix["servo_travel_deg"] < neg["servo_travel_deg"]  # only the tilt moves
         if all(r["detected"] and r["vantage_shifts"] == 0 for r in (neg, syn)):
             # same scans: the synchronous plan images each slot with both eyes, the
-            # negative one each slot once (MODEL.md: positions_negative vs synchronous)
+            # negative one each slot once (docs/models.md: positions_negative vs synchronous)
             assert syn["images"] >= 2 * neg["images"] - 2
             assert neg["bearing_error_deg"] < 0.3 and syn["bearing_error_deg"] < 0.3
 

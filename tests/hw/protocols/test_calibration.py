@@ -10,7 +10,7 @@ from hw.protocols.calibration import CalibrationError, HeadCalibration, load_hea
 
 def test_pelco_tilt_counts_upward_as_36000_minus_x():
     cal = HeadCalibration.from_table({"model": "pelco-d"})
-    # HARDWARE.md: many units treat positive tilt as down and write upward x as 36000 - x
+    # docs/hardware.md: many units treat positive tilt as down and write upward x as 36000 - x
     assert cal.tilt.to_counts(math.radians(30.0)) == 36000 - 3000
     assert cal.tilt.to_counts(math.radians(-10.0)) == 1000
     assert math.degrees(cal.tilt.from_counts(33000)) == pytest.approx(30.0)

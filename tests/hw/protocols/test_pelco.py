@@ -1,4 +1,4 @@
-"""Pelco-D and Pelco-P codecs against the manual's vectors (HARDWARE.md), and decoders
+"""Pelco-D and Pelco-P codecs against the manual's vectors (docs/hardware.md), and decoders
 against encoders."""
 
 import pytest

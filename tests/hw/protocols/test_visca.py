@@ -1,4 +1,4 @@
-"""VISCA and VISCA-over-IP codecs against the manual's vectors (HARDWARE.md; Sony
+"""VISCA and VISCA-over-IP codecs against the manual's vectors (docs/hardware.md; Sony
 SRG-300H "Command List" for the IP header and control messages)."""
 
 import pytest

@@ -1,5 +1,5 @@
 """`chameleon emulate ptz` as a separate process, driven by clients written here from the
-manuals' byte layouts (HARDWARE.md; Sony's VISCA-over-IP header), not with hw.protocols:
+manuals' byte layouts (docs/hardware.md; Sony's VISCA-over-IP header), not with hw.protocols:
 set an absolute position, query it back, get what was set once the head has arrived."""
 
 import json
