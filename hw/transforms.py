@@ -1,6 +1,6 @@
 """Rigid transforms and frame conventions, written once.
 
-Frames (see README "Conventions"):
+Frames (see docs/architecture.md, "Conventions"):
 - world and robot: x forward, y left, z up (ROS REP-103);
 - camera body (the PTZ head's moving part): same axes as the robot at zero pan and tilt;
 - camera optical: OpenCV (x right, y down, z forward).

@@ -1,6 +1,6 @@
 """Capture directories on disk: images, masks, depth and ``capture.json``.
 
-One capture is one exposure of both cameras. Files (see the README's "capture.json"):
+One capture is one exposure of both cameras. Files (see docs/formats/capture.md):
 ``left.png``/``right.png`` (8-bit RGB), ``left_mask.png``/``right_mask.png`` (the target's
 pixels, 255), ``left_depth.png``/``right_depth.png`` (16-bit millimetres along the optical
 axis; 0 = no surface, 65535 = 65.535 m or farther) and ``capture.json``. Files are written

@@ -3,7 +3,7 @@
 A sample is written into ``samples/.tmp-<id>-<random>/``, every file flushed to disk, the
 folder synced, then renamed to ``samples/<id>/`` (and the parent synced): a sample appears
 whole or not at all, whenever the process dies. A sample that already exists is never
-rewritten. Files of sample <id> (see the README's dataset section): the capture layout of
+rewritten. Files of sample <id> (see docs/formats/dataset.md): the capture layout of
 `chameleon render` (``left.png``, ``right.png``, ``*_mask.png``, ``*_depth.png``,
 ``capture.json``), ``*_instances.png`` (8-bit instance ids, the legend in sample.json),
 ``*_semantic.png`` (8-bit category ids, synth.dataset.labels.CATEGORIES),

@@ -21,8 +21,8 @@ warped mask is set.
 What the warp leaves out: the camera's translation during the exposure and the target's
 own motion (parallax of a few millimetres of travel, negligible at metres of range), and
 occlusion changes within an exposure. Measured against a reference that renders every
-sub-exposure for real (tests/synth/realism/test_realism_warp.py): see the README's
-realism section.
+sub-exposure for real (tests/synth/realism/test_realism_warp.py): see docs/realism.md,
+"How the errors are drawn".
 Tangential distortion (p1, p2) is not rendered; a non-zero value is refused.
 """
 

@@ -41,6 +41,7 @@ def test_bad_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, message):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_blender_section_keeps_stdout_pure_json(tmp_path, capfd):
     """Cycles logs to the process's stdout; the bench must still print only JSON there."""
     out = tmp_path / "bench"

@@ -169,6 +169,7 @@ def test_samples_vary_and_span_scenes_and_modes(dataset):
     assert docs[0]["variant"] == docs[1]["variant"] != docs[2]["variant"]
 
 
+@pytest.mark.slow
 def test_workers_and_ray_make_the_serial_set_byte_for_byte(
     dataset, small_config, tmp_path, monkeypatch
 ):
@@ -416,6 +417,7 @@ def test_bad_config_rig_and_out_are_refused(tmp_path, capsys):
     assert (other / "notes.txt").read_text() == "mine"
 
 
+@pytest.mark.slow
 @pytest.mark.blender
 def test_blender_set_has_instance_masks(tmp_path):
     pytest.importorskip("bpy")

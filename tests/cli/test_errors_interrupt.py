@@ -56,6 +56,7 @@ def _interrupted_mission(out: Path, sig: int) -> tuple[int, str]:
     return code, "".join(lines)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_an_interrupted_mission_writes_a_marked_partial_log(sig, tmp_path):
     out = tmp_path / "m"

@@ -60,6 +60,7 @@ def test_the_modes_move_as_they_promise(serial):
             assert neg["bearing_error_deg"] < 0.3 and syn["bearing_error_deg"] < 0.3
 
 
+@pytest.mark.slow
 def test_processes_give_the_same_rows(serial, tmp_path, capsys):
     _, d = serial
     rc, _, _ = _run(

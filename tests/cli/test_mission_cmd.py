@@ -105,6 +105,7 @@ def test_a_side_target_is_found_by_the_second_scan(capsys, tmp_path):
     assert 80.0 < d["mission"]["detection"]["bearing_deg"]["azimuth"] < 100.0
 
 
+@pytest.mark.slow
 def test_scene_without_target_searches_60_s_and_exits_1(capsys, tmp_path):
     from synth.scene import SCENES_DIR
 
@@ -284,6 +285,7 @@ REALISTIC_BODY_TOL_DEG = 1.0
 REALISTIC_PREDICTED_MAX = 5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scene", ["sand", "flat"])
 def test_realistic_default_mission_succeeds_aligned(capsys, tmp_path, scene):
     # the CLI's default profile is realistic: joint-reading latency and quantisation, slip

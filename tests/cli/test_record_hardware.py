@@ -9,10 +9,12 @@ import math
 import time
 
 import numpy as np
+import pytest
 
 from cli.main import main
 
 
+@pytest.mark.slow
 def test_record_a_hardware_rig_through_its_drivers(tmp_path, capsys):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

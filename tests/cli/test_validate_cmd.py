@@ -311,6 +311,7 @@ def default_sets(tmp_path_factory):
     return d
 
 
+@pytest.mark.slow
 def test_a_model_learned_for_the_default_randomisation(default_sets, capsys):
     """The packaged model is the scenes' ball; on the default mix a model learned from
     another seed's set finds more targets and measures them better. Measured here:

@@ -249,6 +249,7 @@ def test_head_on_target_at_half_a_metre_per_second_keeps_its_distance():
     assert sc["track_world_m"]["max"] < 0.5
 
 
+@pytest.mark.slow
 def test_target_behind_a_box_is_lost_predicted_and_reacquired():
     p0, v = np.array([9.0, -0.8]), np.array([0.0, -0.3])
 

@@ -52,6 +52,7 @@ def mission_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium-headless-shell is not installed")
 def test_report_renders_offline_and_matches_the_json(mission_dir):
     from playwright.sync_api import sync_playwright

@@ -123,6 +123,7 @@ def ideal_run():
     return run
 
 
+@pytest.mark.slow
 def test_ideal_rig_matches_hand_computation(ideal_run):
     """fx = fy = f / pixel pitch, principal point at the image centre ((W-1)/2, (H-1)/2),
     no distortion. Measured over seeds 0-3 (12 views): |fx|, |fy| error <= 0.23 %,
@@ -162,6 +163,7 @@ def realistic_run():
     return run, truth
 
 
+@pytest.mark.slow
 def test_realistic_rig_recovers_the_true_intrinsics(realistic_run):
     """The realistic profile with large per-unit errors (focal 3 %, principal point 40
     native px, k1 0.08): the calibration lands on what the renderer drew (capture truth),

@@ -57,6 +57,7 @@ def test_tracks_a_moving_disc_through_a_lighting_change():
     assert any(not s.resampled for s, _ in out)
 
 
+@pytest.mark.slow
 def test_same_seed_same_track_other_seed_other_track():
     _, a = run(30, seed=4)
     _, b = run(30, seed=4)
@@ -74,6 +75,7 @@ def test_reports_lost_and_freezes_the_model_while_the_target_is_gone():
     assert not any(s.model_updated for s in states[30:])
 
 
+@pytest.mark.slow
 def test_gated_update_resists_drift_ungated_update_drifts():
     # a grey rock covers most of the disc for 40 frames; the gated model keeps the target's
     # colours, an update that accepts any match learns the rock

@@ -142,6 +142,7 @@ def test_geometry_agrees_with_pyrender_at_640x480():
         assert p.target.center_px == b.target.center_px
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scene_name", ["sand", "flat"])
 def test_red_target_reads_red_in_sun_and_shade(scene_name, request):
     scene = request.getfixturevalue(f"{scene_name}_scene")
@@ -203,6 +204,7 @@ def test_sun_strength_makes_white_lambertian_facing_sun_one(flat_scene):
     assert SUN_STRENGTH_PER_UNIT_RADIANCE == pytest.approx(math.pi)
 
 
+@pytest.mark.slow
 def test_deterministic_for_seed_and_preset_without_new_datablocks(sand_scene):
     intr = intrinsics_for(RigSpec(), 6.0, "320x240")
     target = np.asarray(sand_scene.target.position_world_m)
@@ -241,6 +243,7 @@ def test_deterministic_for_seed_and_preset_without_new_datablocks(sand_scene):
     assert images["validation"].tobytes() != images["draft"].tobytes()
 
 
+@pytest.mark.slow
 def test_render_command_with_blender_backend(tmp_path):
     import json
 

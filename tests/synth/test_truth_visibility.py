@@ -97,6 +97,7 @@ def _compare(scene, seed):
     return rows
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scene_name", ["flat", "sand"])
 def test_cheap_visible_fraction_agrees_with_the_mask(scene_name, request):
     scene = request.getfixturevalue(f"{scene_name}_scene")

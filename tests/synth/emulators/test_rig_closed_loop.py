@@ -92,6 +92,7 @@ def _ready_line(proc: subprocess.Popen, timeout_s: float) -> dict:
 ATTEMPTS = 3
 
 
+@pytest.mark.slow
 def test_mission_finds_and_tracks_through_emulated_devices(tmp_path):
     failures = []
     for attempt in range(ATTEMPTS):
@@ -257,6 +258,7 @@ def test_rig_toml_drives_the_emulated_devices(tmp_path, ptz):
             devs.close()
 
 
+@pytest.mark.slow
 def test_a_head_that_stops_answering_stops_the_mission_safely(tmp_path, capsys):
     """Mid-mission the emulated left head goes silent (an RS-485 line cut): the mission ends
     as failed naming left_head, exit 1, and the base and the other heads were stopped."""

@@ -3,9 +3,12 @@ the plot, and the ideal case's stereo world error within what a detection pixel 
 
 import json
 
+import pytest
+
 from cli.main import main
 
 
+@pytest.mark.slow
 def test_budget_one_trial(tmp_path, capsys):
     out = tmp_path / "b"
     assert main(["budget", "--scene", "flat", "--trials", "1", "--out", str(out)]) == 0
