@@ -122,6 +122,7 @@ def test_cheap_visible_fraction_agrees_with_the_mask(scene_name, request):
     assert partial["edge"] >= 4 and partial["behind"] >= 2, partial
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scene_name", ["flat", "sand"])
 def test_the_silhouette_count_is_the_mask_of_an_unhidden_target(scene_name, request):
     """The denominator, checked against the renderer: where the silhouette lies wholly in

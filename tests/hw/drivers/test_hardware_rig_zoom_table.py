@@ -153,6 +153,7 @@ def test_frames_carry_the_zoom_table_interpolated_at_their_focal_length(config):
         rig.close()
 
 
+@pytest.mark.slow
 def test_hw_check_and_the_mission_rig_open_a_calibrated_config(config, capsys):
     assert main(["hw", "check", "--rig-config", str(config), "--json", "--move-deg", "1"]) == 0
     report = json.loads(capsys.readouterr().out)
