@@ -8,6 +8,7 @@ import pytest
 from cli.main import main
 
 
+@pytest.mark.slow
 def test_budget_one_trial(tmp_path, capsys):
     out = tmp_path / "b"
     assert main(["budget", "--scene", "flat", "--trials", "1", "--out", str(out)]) == 0
