@@ -134,9 +134,17 @@ def execute(tasks: list[dict], executor: str, workers: int, address: str | None)
         from concurrent.futures import ProcessPoolExecutor
 
         # spawn, not fork: a forked child inherits the parent's renderer and threads
+        from synth.worker_lifetime import bind_to_parent, stop_pool
+
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            return list(pool.map(run_trial, tasks))
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=bind_to_parent)
+        try:
+            rows = list(pool.map(run_trial, tasks))
+        except KeyboardInterrupt:  # Ctrl-C or a stop signal: the workers go now
+            stop_pool(pool)
+            raise
+        pool.shutdown(wait=True)
+        return rows
     from synth.ray_local import ray_session
 
     with ray_session(address, num_cpus=None if address else workers) as ray:

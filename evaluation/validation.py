@@ -165,7 +165,11 @@ _WORKER_SCORER: Scorer | None = None
 
 
 def _init_worker(*scorer_args) -> None:
+    """A pool worker: bound to its parent's life (synth.worker_lifetime), one scorer."""
+    from synth.worker_lifetime import bind_to_parent
+
     global _WORKER_SCORER
+    bind_to_parent()
     _WORKER_SCORER = Scorer(*scorer_args)
 
 
@@ -240,6 +244,13 @@ def validate_set(
             records += recs
             if progress is not None and (k + 1) % max(1, len(names) // 10) == 0:
                 print(f"  {k + 1}/{len(names)} samples", file=progress)
+    except KeyboardInterrupt:  # Ctrl-C or a stop signal: the workers go now
+        if pool is not None:
+            from synth.worker_lifetime import stop_pool
+
+            stop_pool(pool)
+            pool = None
+        raise
     finally:
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)

@@ -1,4 +1,5 @@
-"""Dataset workers die with their parent and leave Ctrl-C to it (synth.worker_lifetime)."""
+"""Pool workers (dataset, validate, experiment) die with their parent and leave Ctrl-C
+to it (synth.worker_lifetime)."""
 
 import os
 import signal
@@ -128,3 +129,55 @@ def test_ctrl_c_on_the_terminal_prints_one_line_and_stops_the_workers(cfg, tmp_p
     assert len([ln for ln in lines if "interrupt" in ln.lower()]) == 1, err
     time.sleep(1.0)
     assert not [w for w in workers if _alive(w)]
+
+
+def _pool_workers(pid: int) -> set[int]:
+    """The spawned pool workers of process `pid` (`-c from multiprocessing.spawn ...`)."""
+    out = set()
+    for p in _children(pid):
+        try:
+            if b"multiprocessing.spawn" in Path(f"/proc/{p}/cmdline").read_bytes():
+                out.add(p)
+        except OSError:
+            pass
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["validate", "experiment"])
+def test_validate_and_experiment_workers_die_with_their_parent(command, cfg, tmp_path):
+    if command == "validate":
+        dset = tmp_path / "set"
+        args = ["dataset", *ARGS, "--config", str(cfg), "--count", "16", "--out", str(dset)]
+        assert main(args) == 0
+        args = ["validate", str(dset), "--workers", "2", "--out", str(tmp_path / "v.json")]
+    else:
+        args = ["experiment", "search", "--trials", "6", "--scenes", "flat", "--modes"]
+        args += ["negative", "--budget-s", "20", "--executor", "processes", "--workers", "2"]
+        args += ["--out", str(tmp_path / "exp")]
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from cli.main import main; sys.exit(main(sys.argv[1:]))",
+    ]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(
+        [*cmd, *args], cwd=ROOT, env=env, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL
+    )
+    deadline = time.monotonic() + 120
+    workers: set[int] = set()
+    while time.monotonic() < deadline and proc.poll() is None and len(workers) < 2:
+        workers = _pool_workers(proc.pid)
+        time.sleep(0.05)
+    assert len(workers) == 2, "the run never had two workers"
+    time.sleep(2.0)  # at work, past their start-up
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    left = [w for w in workers if _alive(w)]
+    for w in left:
+        os.kill(w, signal.SIGKILL)
+    assert not left, f"{command} workers {left} still alive 5 s after their parent's SIGKILL"
