@@ -27,16 +27,17 @@ from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, fields, replace
-from typing import Any
+from typing import Any, Literal, get_args
 
 import numpy as np
 
 from hw.errors import FrameTimeout, JointLimitError
 from hw.optics import Intrinsics
-from hw.spec import SIDES, RigSpec
+from hw.spec import SIDES, RigSpec, Side, check_side
 
-#: Joint names, in a fixed order. Angles are radians, focal lengths millimetres.
-JOINTS = (
+#: A joint by name: angles in radians, focal lengths in millimetres. Plain strings with
+#: these values are JointNames (callers keep passing "left_pan_rad").
+JointName = Literal[
     "neck_pan_rad",
     "left_pan_rad",
     "left_tilt_rad",
@@ -44,7 +45,16 @@ JOINTS = (
     "right_tilt_rad",
     "left_focal_mm",
     "right_focal_mm",
-)
+]
+#: Joint names, in a fixed order.
+JOINTS: tuple[JointName, ...] = get_args(JointName)
+
+
+def check_joint(name: object) -> JointName:
+    """`name` as a JointName; JointLimitError (a ValueError) naming the joints otherwise."""
+    if isinstance(name, str) and name in JOINTS:
+        return name  # type: ignore[return-value]
+    raise JointLimitError(f"unknown joint {name!r}; joints are {', '.join(JOINTS)}")
 
 
 @dataclass(frozen=True)
@@ -99,8 +109,7 @@ class JointState:
 def check_joint_limits(spec: RigSpec, targets: dict[str, float]) -> None:
     """Raise JointLimitError naming the joint, value and limits of the first bad target."""
     for name, value in targets.items():
-        if name not in JOINTS:
-            raise JointLimitError(f"unknown joint {name!r}; joints are {', '.join(JOINTS)}")
+        check_joint(name)
         lo, hi = spec.joint_limits_rad(name)
         if not (math.isfinite(value) and lo - 1e-9 <= value <= hi + 1e-9):
             if name.endswith("_mm"):
@@ -142,8 +151,7 @@ class JointHistory:
         replaces the reading). Readings older than `maxlen_s` before the newest go,
         except the last one before that horizon (it still brackets the horizon)."""
         j, t, v = reading.joint, float(reading.stamp_s), float(reading.value)
-        if j not in JOINTS:
-            raise ValueError(f"unknown joint {j!r}; joints are {', '.join(JOINTS)}")
+        check_joint(j)
         if not (math.isfinite(t) and math.isfinite(v)):
             raise ValueError(f"a reading needs a finite stamp and value, got {reading}")
         ts = self._t.setdefault(j, deque())
@@ -165,6 +173,13 @@ class JointHistory:
     def extend(self, readings: Iterable[JointReading]) -> None:
         for r in readings:
             self.add(r)
+
+    def copy(self) -> JointHistory:
+        """An independent copy: adding to either leaves the other alone."""
+        out = JointHistory(self.maxlen_s)
+        out._t = {j: deque(ts) for j, ts in self._t.items()}
+        out._v = {j: deque(vs) for j, vs in self._v.items()}
+        return out
 
     def joints(self) -> tuple[str, ...]:
         """The joints that have readings."""
@@ -325,7 +340,14 @@ SETTLE_WINDOW_S = 0.05
 
 
 class Rig(ABC):
-    """A dual-PTZ stereo rig on a wheeled base. All times come from `now_s()` (s)."""
+    """A dual-PTZ stereo rig on a wheeled base. All times come from `now_s()` (s).
+
+    A rig implements the primitives (the abstract methods, plus `commanded` and `close`
+    where it has them); the helpers (`capture`, `capture_pair`, `state`, `pose`,
+    `settled`, `wait_settled`) are written once, here, in terms of the primitives, so a
+    wrapper that changes `frame()` changes `capture_pair()` too. `hw.conformance.check_rig`
+    checks a rig against these rules.
+    """
 
     spec: RigSpec
     resolution: str
@@ -335,25 +357,30 @@ class Rig(ABC):
         """The rig's clock (s): simulated time, or the monotonic clock on hardware."""
 
     @abstractmethod
-    def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
-        """The camera's next frame, newer than the last one returned for it. Raises
-        FrameTimeout when none comes within `timeout_s` (rig clock)."""
+    def frame(self, camera: Side, timeout_s: float = 1.0) -> Frame:
+        """The camera's next frame, newer than the last one returned for it: `seq` grows
+        and `stamp_s` grows with every frame of a camera. Raises FrameTimeout when none
+        comes within `timeout_s` (rig clock), ValueError for an unknown camera."""
 
     @abstractmethod
-    def command(self, targets: dict[str, float], speeds: dict[str, float] | None = None) -> None:
+    def command(
+        self, targets: dict[JointName, float], speeds: dict[JointName, float] | None = None
+    ) -> None:
         """Move joints to absolute `targets` (names from JOINTS; rad or mm); optional
-        `speeds` (rad/s or mm/s) cap the speed per joint. Raises JointLimitError for an
-        out-of-limit target and moves nothing then; DeviceFault / DeviceTimeout when a
-        device refuses or does not answer."""
+        `speeds` (rad/s or mm/s) cap the speed per joint: honoured, or refused with an
+        error that says so (a device that cannot cap its speed). Raises JointLimitError
+        naming the joint for an unknown joint or an out-of-limit target and moves nothing
+        then; DeviceFault / DeviceTimeout when a device refuses or does not answer."""
 
     @abstractmethod
-    def command_velocity(self, velocities: dict[str, float]) -> None:
+    def command_velocity(self, velocities: dict[JointName, float]) -> None:
         """Move joints at `velocities` (rad/s or mm/s; 0 stops), as PTZ heads do natively;
         the joint limits still stop them."""
 
     @abstractmethod
     def readings(self) -> JointHistory:
-        """The rig's stamped joint history (read it, do not add to it)."""
+        """A snapshot of the rig's stamped joint history: it does not change as the rig
+        reads on, and what the caller adds to it never reaches the rig."""
 
     @abstractmethod
     def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
@@ -370,20 +397,26 @@ class Rig(ABC):
 
     @abstractmethod
     def health(self) -> dict[str, DeviceHealth]:
-        """Health of every device, by device name."""
+        """Health of every device, by device name; a failed device reports ok False with
+        what is wrong."""
 
     @abstractmethod
     def safe_stop(self) -> None:
         """Stop every joint and the base. Never raises."""
-
-    # -- helpers every rig gets -----------------------------------------------------------
 
     def commanded(self) -> dict[str, float]:
         """The last absolute target of each joint that this rig accepted (what
         `wait_settled` checks the readings against); a rig that does not know says {}."""
         return {}
 
-    def capture(self, cameras: tuple[str, ...] = SIDES, timeout_s: float = 1.0) -> dict[str, Frame]:
+    def close(self) -> None:  # noqa: B027 - optional hook
+        """Release devices or renderers."""
+
+    # -- helpers every rig gets, in terms of the primitives above -------------------------
+
+    def capture(
+        self, cameras: tuple[Side, ...] = SIDES, timeout_s: float = 1.0
+    ) -> dict[str, Frame]:
         """The next frame of each camera in `cameras`, by camera (not paired: see
         `capture_pair`)."""
         for c in cameras:
@@ -434,7 +467,9 @@ class Rig(ABC):
         window_s: float = SETTLE_WINDOW_S,
     ) -> bool:
         """Whether every joint's readings stayed within tolerance over `window_s` and the
-        joints with a target (`targets`, else `commanded()`) read within it of the target."""
+        joints with a target (`targets`, else `commanded()`) read within it of the target.
+        The tolerances are what "arrived" means: a zoom read 0.05 mm short of its goal is
+        settled at the default 0.1 mm; ask for a tighter `tol_mm` to wait for closer."""
         hist = self.readings()
         targets = self.commanded() if targets is None else targets
         latest = hist.latest()
@@ -464,13 +499,31 @@ class Rig(ABC):
             self.wait(poll_s)
         return True
 
-    def close(self) -> None:  # noqa: B027 - optional hook
-        """Release devices or renderers."""
+
+#: the primitives of the Rig interface: what a wrapper forwards and a rig implements
+RIG_PRIMITIVES = (
+    "now_s",
+    "frame",
+    "command",
+    "command_velocity",
+    "readings",
+    "drive",
+    "pose_estimate",
+    "wait",
+    "health",
+    "safe_stop",
+    "commanded",
+    "close",
+)
+#: the helpers every rig gets from Rig, in terms of the primitives
+RIG_HELPERS = ("capture", "capture_pair", "state", "pose", "settled", "wait_settled")
 
 
 class RigWrapper(Rig):
-    """A rig that forwards everything to `inner`; subclasses override what they change
-    (a recorder its captures)."""
+    """A rig that forwards the primitives to `inner`; subclasses override what they change
+    (a fault injector its frames). The helpers are Rig's own, in terms of this wrapper's
+    primitives: a wrapper that overrides `frame()` sees `capture()` and `capture_pair()`
+    go through it, with nothing to re-point."""
 
     def __init__(self, inner: Rig):
         self.inner = inner
@@ -480,13 +533,15 @@ class RigWrapper(Rig):
     def now_s(self) -> float:
         return self.inner.now_s()
 
-    def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
+    def frame(self, camera: Side, timeout_s: float = 1.0) -> Frame:
         return self.inner.frame(camera, timeout_s)
 
-    def command(self, targets: dict[str, float], speeds: dict[str, float] | None = None) -> None:
+    def command(
+        self, targets: dict[JointName, float], speeds: dict[JointName, float] | None = None
+    ) -> None:
         self.inner.command(targets, speeds)
 
-    def command_velocity(self, velocities: dict[str, float]) -> None:
+    def command_velocity(self, velocities: dict[JointName, float]) -> None:
         self.inner.command_velocity(velocities)
 
     def readings(self) -> JointHistory:
@@ -510,61 +565,13 @@ class RigWrapper(Rig):
     def commanded(self) -> dict[str, float]:
         return self.inner.commanded()
 
-    def capture(self, cameras: tuple[str, ...] = SIDES, timeout_s: float = 1.0) -> dict[str, Frame]:
-        return self.inner.capture(cameras, timeout_s)
-
-    def capture_pair(
-        self, timeout_s: float = 1.0, max_skew_s: float = 0.02, max_grabs: int = 8
-    ) -> StereoPair:
-        return self.inner.capture_pair(timeout_s, max_skew_s, max_grabs)
-
-    def state(self) -> RigState:
-        return self.inner.state()
-
-    def pose(self) -> np.ndarray:
-        return self.inner.pose()
-
-    def settled(
-        self, targets=None, tol_rad=SETTLE_TOL_RAD, tol_mm=SETTLE_TOL_MM, window_s=SETTLE_WINDOW_S
-    ):
-        return self.inner.settled(targets, tol_rad, tol_mm, window_s)
-
-    def wait_settled(
-        self,
-        targets=None,
-        timeout_s=10.0,
-        tol_rad=SETTLE_TOL_RAD,
-        window_s=SETTLE_WINDOW_S,
-        tol_mm=SETTLE_TOL_MM,
-        poll_s=1.0 / 30.0,
-    ) -> bool:
-        return self.inner.wait_settled(targets, timeout_s, tol_rad, window_s, tol_mm, poll_s)
-
     def close(self) -> None:
         self.inner.close()
 
 
-#: the Rig methods a view forwards (everything code under test may call)
-RIG_API = (
-    "now_s",
-    "frame",
-    "command",
-    "command_velocity",
-    "readings",
-    "drive",
-    "pose_estimate",
-    "wait",
-    "health",
-    "safe_stop",
-    "commanded",
-    "capture",
-    "capture_pair",
-    "state",
-    "pose",
-    "settled",
-    "wait_settled",
-    "close",
-)
+#: the Rig methods a view forwards (everything code under test may call): the helpers
+#: too, so a rig that records its captures (synth.replay.Recorder) still sees them
+RIG_API = RIG_PRIMITIVES + RIG_HELPERS
 
 
 def rig_view(rig: Rig) -> Rig:
@@ -577,7 +584,7 @@ def rig_view(rig: Rig) -> Rig:
         if name == "readings":
 
             def readings() -> JointHistory:
-                return _copy_history(target())
+                return target().copy()
 
             return readings
 
@@ -597,16 +604,5 @@ def rig_view(rig: Rig) -> Rig:
     return view
 
 
-def _copy_history(h: JointHistory) -> JointHistory:
-    out = JointHistory(h.maxlen_s)
-    for j in h.joints():
-        ts, vs = h.series(j)
-        out._t[j] = deque(float(t) for t in ts)
-        out._v[j] = deque(float(v) for v in vs)
-    return out
-
-
-def _side(side: str) -> str:
-    if side not in SIDES:
-        raise ValueError(f"camera must be one of {SIDES}, got {side!r}")
-    return side
+def _side(side: str) -> Side:
+    return check_side(side)

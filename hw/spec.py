@@ -23,15 +23,24 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
-SIDES = ("left", "right")
+#: a camera (and its head and lens) by side; plain strings "left" / "right" are Sides
+Side = Literal["left", "right"]
+SIDES: tuple[Side, ...] = get_args(Side)
 #: the zoom motor reaches full speed in this fraction of its wide-to-tele travel time
 ZOOM_RAMP_FRACTION = 0.05
 
 
 class SpecError(ValueError):
     """A rig spec value is unknown, of the wrong type, or physically impossible."""
+
+
+def check_side(name: object) -> Side:
+    """`name` as a Side ("left" or "right"); ValueError naming the cameras otherwise."""
+    if isinstance(name, str) and name in SIDES:
+        return name  # type: ignore[return-value]
+    raise ValueError(f"unknown camera {name!r}; cameras are {', '.join(SIDES)}")
 
 
 @dataclass(frozen=True)

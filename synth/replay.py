@@ -17,6 +17,7 @@ to replay a run of another spec).
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 from collections.abc import Callable
@@ -37,9 +38,10 @@ from hw.interface import (
     Rig,
     RigWrapper,
     StereoPair,
+    check_joint,
     check_joint_limits,
 )
-from hw.spec import SIDES, RigSpec
+from hw.spec import SIDES, RigSpec, check_side
 from synth.capture_io import Capture, read_capture, write_capture
 from synth.ground_truth import FrameTruth, TruthStore
 
@@ -131,13 +133,22 @@ class ReplayRig(Rig):
 
     def command(self, targets, speeds=None) -> None:
         check_joint_limits(self.spec, targets)
+        for name, v in (speeds or {}).items():
+            if name not in targets:
+                raise ValueError(f"speed given for {name!r}, which has no target")
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"speed for {name} must be > 0, got {v}")
         self.commands.append((self._clock_s, dict(targets)))
 
     def command_velocity(self, velocities) -> None:
+        for name, v in velocities.items():
+            check_joint(name)
+            if not math.isfinite(v):
+                raise ValueError(f"velocity for {name} must be finite, got {v}")
         self.commands.append((self._clock_s, {f"{k}/s": v for k, v in velocities.items()}))
 
     def readings(self) -> JointHistory:
-        return self._history
+        return self._history.copy()  # a snapshot: frames replayed later add to the rig's
 
     def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
         self.drives.append((self._clock_s, forward_m_s, yaw_rate_rad_s))
@@ -162,8 +173,7 @@ class ReplayRig(Rig):
         return self._cache[i]
 
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
-        if camera not in SIDES:
-            raise ValueError(f"camera must be one of {SIDES}, got {camera!r}")
+        check_side(camera)
         while self._next[camera] < len(self._names):
             i = self._next[camera]
             self._next[camera] += 1

@@ -44,7 +44,7 @@ from hw.interface import (
     rig_view,
 )
 from hw.optics import Intrinsics
-from hw.spec import SIDES, RigSpec
+from hw.spec import SIDES, RigSpec, check_side
 from hw.transforms import apply_T, invert_T, make_T
 from synth.actuators import JointSet
 from synth.backend import Backend, RenderView, make_backend
@@ -202,6 +202,8 @@ class SimRig(Rig):
         self._exposures: dict[str, dict[int, _Exposure]] = {s: {} for s in SIDES}
         self._history = JointHistory(maxlen_s=2.0)
         self._drive_deadline_s: float | None = None
+        #: injected faults: device -> (message, rig time it came)
+        self._faults: dict[str, tuple[str, float]] = {}
         #: what truth to compute for each frame, and the truth kept by (camera, seq)
         self.truth_request = TruthRequest()
         self._truths = TruthStore()
@@ -222,8 +224,7 @@ class SimRig(Rig):
 
     @_charged
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
-        if camera not in SIDES:
-            raise ValueError(f"camera must be one of {SIDES}, got {camera!r}")
+        check_side(camera)
         period = 1.0 / self.mode.fps
         off, e = self.camera_offset_s[camera], self._span_s
         first = math.ceil((self._clock_s - off - e) / period - 1e-9)
@@ -275,7 +276,7 @@ class SimRig(Rig):
 
     @_charged
     def readings(self) -> JointHistory:
-        return self._history
+        return self._history.copy()  # a snapshot: the rig reads on into its own
 
     @_charged
     def drive(self, forward_m_s: float, yaw_rate_rad_s: float) -> None:
@@ -294,7 +295,16 @@ class SimRig(Rig):
         self._advance_to(self._clock_s + duration_s)
 
     def health(self) -> dict[str, DeviceHealth]:
-        return {d: DeviceHealth(d, True, "ok", 0, self._clock_s) for d in DEVICES}
+        """Every device of DEVICES: ok, unless a fault was injected (`inject_fault`): then
+        not ok with its message, one error, and last answered when the fault came."""
+        out = {}
+        for d in DEVICES:
+            if d in self._faults:
+                message, since_s = self._faults[d]
+                out[d] = DeviceHealth(d, False, message, 1, since_s)
+            else:
+                out[d] = DeviceHealth(d, True, "ok", 0, self._clock_s)
+        return out
 
     def safe_stop(self) -> None:
         self._rt.pending_commands.clear()
@@ -315,6 +325,20 @@ class SimRig(Rig):
     def rig_view(self) -> Rig:
         """This rig through the Rig API only: what code under test gets."""
         return rig_view(self)
+
+    def inject_fault(self, device: str, message: str) -> None:
+        """Make `health()` report `device` (one of DEVICES: "left_head", "left_camera",
+        "base", ...) failed with `message` from now on, until `clear_fault(device)`: a
+        test instrument for code that watches health (the device keeps working)."""
+        if device not in DEVICES:
+            raise ValueError(f"unknown device {device!r}; devices are {', '.join(DEVICES)}")
+        if not isinstance(message, str) or not message:
+            raise ValueError("a fault needs a message saying what is wrong")
+        self._faults[device] = (message, self._clock_s)
+
+    def clear_fault(self, device: str) -> None:
+        """Undo `inject_fault(device)` (nothing if it has none)."""
+        self._faults.pop(device, None)
 
     def truth(self, frame_or_key: Frame | tuple[str, int]) -> FrameTruth:
         """The truth of a frame this rig returned, by the frame or its (camera, seq)."""
