@@ -89,8 +89,14 @@ class PanTiltHead(ABC):
     def command_position(
         self, pan_rad: float, tilt_rad: float, speed_rad_s: float | None = None
     ) -> None:
-        """Move to an absolute position; `speed_rad_s` caps both axes where the protocol
-        carries a speed (Pelco's absolute commands do not: the unit's own speed)."""
+        """Move to an absolute position; `speed_rad_s` caps both axes: honoured, or refused
+        as `check_speed_cap` refuses it (Pelco's absolute commands carry no speed)."""
+
+    @abstractmethod
+    def check_speed_cap(self, speed_rad_s: float) -> None:
+        """Raise CommandRejected naming this head if an absolute move capped at
+        `speed_rad_s` (rad/s) cannot be honoured (hw.drivers.speed_cap); the rig asks
+        before anything moves."""
 
     @abstractmethod
     def command_velocity(self, pan_rad_s: float, tilt_rad_s: float) -> None:

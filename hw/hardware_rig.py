@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from hw.devices import HeadPoller, HeadReading
+from hw.drivers.speed_cap import check_cap_value
 from hw.errors import CommandRejected, DeviceFault, DeviceTimeout, FrameTimeout, JointLimitError
 from hw.interface import (
     JOINTS,
@@ -65,12 +66,13 @@ from hw.interface import (
     JointReading,
     PoseEstimate,
     Rig,
+    check_joint,
     check_joint_limits,
 )
 from hw.kinematics import RigKinematics
 from hw.optics import intrinsics_for
 from hw.protocols.calibration import CalibrationError, HeadCalibration
-from hw.spec import SIDES, RigSpec
+from hw.spec import SIDES, RigSpec, check_side
 from hw.zoom_table import ZoomTable, ZoomTableError, split_camera_table
 
 HEAD_PLACES = ("bus", "host", "port")
@@ -509,12 +511,7 @@ class HardwareRig(Rig):
     def readings(self) -> JointHistory:
         """A snapshot of the joint history (the poller keeps adding to the rig's own)."""
         with self._lock:
-            snap = JointHistory(self._hist.maxlen_s)
-            for j in self._hist.joints():
-                ts, vs = self._hist.series(j)
-                for t, v in zip(ts, vs, strict=True):
-                    snap.add(JointReading(j, float(t), float(v)))
-        return snap
+            return self._hist.copy()
 
     # -- Rig -------------------------------------------------------------------------------------
 
@@ -534,8 +531,7 @@ class HardwareRig(Rig):
         return _planar_pose(best[1], best[2], best[3])
 
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
-        if camera not in SIDES:
-            raise ValueError(f"unknown camera {camera!r}; cameras are {', '.join(SIDES)}")
+        check_side(camera)
         if camera not in self.devices.cameras:
             raise FrameTimeout(f"{camera}_camera", f"no [cameras.{camera}] in {self.config.path}")
         cf = self.devices.cameras[camera].read(timeout_s)
@@ -612,6 +608,29 @@ class HardwareRig(Rig):
                         f"{z.focal_min_mm:g}..{z.focal_max_mm:g} mm",
                     )
 
+    def _check_speed_caps(self, targets: dict[str, float], speeds: dict[str, float]) -> None:
+        """Every cap is one its device honours (hw.drivers.speed_cap), else CommandRejected
+        naming the device: a head's pan and tilt share one cap (the lower), and a zoom's
+        position commands carry no speed, so a zoom cap below the lens's own speed is
+        refused."""
+        for name, v in speeds.items():
+            check_cap_value(name, v)
+        if "neck_pan_rad" in speeds and self.devices.neck is not None:
+            self.devices.neck.check_speed_cap(speeds["neck_pan_rad"])
+        for side in SIDES:
+            caps = [speeds[j] for j in (f"{side}_pan_rad", f"{side}_tilt_rad") if j in speeds]
+            if caps:
+                self.devices.heads[side].check_speed_cap(min(caps))
+            fj = f"{side}_focal_mm"
+            top = self.spec.joint_speed_accel(fj)[0]
+            if fj in speeds and speeds[fj] < top * (1 - 1e-12):
+                raise CommandRejected(
+                    f"{side}_head",
+                    f"zoom position commands carry no speed: the lens moves at its own speed "
+                    f"(up to {top:.3g} mm/s), so a speed cap of {speeds[fj]:.3g} mm/s on {fj} "
+                    "cannot be honoured; drop the cap, or zoom with command_velocity",
+                )
+
     def command(self, targets: dict[str, float], speeds: dict[str, float] | None = None) -> None:
         check_joint_limits(self.spec, targets)
         self._check_device_limits(targets)
@@ -619,6 +638,7 @@ class HardwareRig(Rig):
         for name in speeds:
             if name not in targets:
                 raise ValueError(f"speed given for {name!r}, which has no target")
+        self._check_speed_caps(targets, speeds)  # honoured or refused before anything moves
         latest = self.readings().latest()
 
         def current(j: str) -> float:
@@ -655,8 +675,7 @@ class HardwareRig(Rig):
 
     def command_velocity(self, velocities: dict[str, float]) -> None:
         for j, v in velocities.items():
-            if j not in JOINTS:
-                raise ValueError(f"unknown joint {j!r}; joints are {', '.join(JOINTS)}")
+            check_joint(j)
             if not math.isfinite(v):
                 raise ValueError(f"velocity of {j} must be finite, got {v}")
         self._velocity.update(velocities)

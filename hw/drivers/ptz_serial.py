@@ -5,7 +5,8 @@ Every conversion between radians and protocol units goes through the head's
 the query's last byte reached the device (send time + bytes x 10 / baud): the earliest the
 device can sample, which the emulator does; a real unit adds its processing time.
 Pelco's absolute commands carry no speed: the unit moves at its
-own preset speed, so `command_position`'s speed is honoured only by VISCA.
+own speed, so `command_position` refuses a speed cap below it (hw.drivers.speed_cap);
+VISCA sends the fastest speed code not above the cap.
 
 VISCA replies come in two steps: an ACK when a command is accepted and a completion when
 it is done (for absolute moves: when the head arrives). The driver waits for the ACK (or
@@ -21,6 +22,7 @@ from collections.abc import Callable
 
 from hw.devices import AxisReading, DeviceCounters, HeadReading, PanTiltHead
 from hw.drivers.serial_bus import SerialBus
+from hw.drivers.speed_cap import check_pelco_cap, visca_speed_codes
 from hw.errors import CommandRejected, DeviceFault, DeviceTimeout
 from hw.protocols import ProtocolError
 from hw.protocols import pelco_d as pd
@@ -103,8 +105,13 @@ class PelcoHead(_SerialHead):
         t1 = self.clock()
         return value, self._stamp(t0, t1, len(request)), t1 - t0
 
+    def check_speed_cap(self, speed_rad_s: float) -> None:
+        check_pelco_cap(self.name, self.cal, speed_rad_s)
+
     def command_position(self, pan_rad, tilt_rad, speed_rad_s=None) -> None:
         self._check_position(pan_rad, tilt_rad)
+        if speed_rad_s is not None:
+            self.check_speed_cap(speed_rad_s)  # honoured as it is, or refused
         a = self.cal.address
         self._command(self.codec.set_pan(a, self.cal.pan.to_counts(pan_rad)))
         self._command(self.codec.set_tilt(a, self.cal.tilt.to_counts(tilt_rad)))
@@ -232,13 +239,14 @@ class ViscaSerialHead(_SerialHead):
         raise (DeviceFault if got_garbled else DeviceTimeout)(self.name, msg)
 
     def _speed_codes(self, speed_rad_s: float | None) -> tuple[int, int]:
-        if speed_rad_s is None:
-            return self.cal.pan.max_speed_code, self.cal.tilt.max_speed_code
-        return self.cal.pan.speed_code(speed_rad_s), self.cal.tilt.speed_code(speed_rad_s)
+        return visca_speed_codes(self.name, self.cal, speed_rad_s)
+
+    def check_speed_cap(self, speed_rad_s: float) -> None:
+        self._speed_codes(speed_rad_s)
 
     def command_position(self, pan_rad, tilt_rad, speed_rad_s=None) -> None:
         self._check_position(pan_rad, tilt_rad)
-        vv, ww = self._speed_codes(speed_rad_s)
+        vv, ww = self._speed_codes(speed_rad_s)  # the fastest codes not above the cap
         pkt = vc.pan_tilt_absolute(
             self.cal.address,
             self.cal.pan.to_counts(pan_rad),

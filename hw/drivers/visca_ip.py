@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 
 from hw.devices import AxisReading, DeviceCounters, HeadReading, PanTiltHead
+from hw.drivers.speed_cap import visca_speed_codes
 from hw.errors import CommandRejected, DeviceFault, DeviceTimeout
 from hw.protocols import ProtocolError
 from hw.protocols import visca as vc
@@ -197,14 +198,17 @@ class ViscaIpHead(PanTiltHead):
                 f"[{conv(lo):.3f}, {conv(hi):.3f}] {unit}"
             )
 
+    def _speed_codes(self, speed_rad_s: float | None) -> tuple[int, int]:
+        return visca_speed_codes(self.name, self.cal, speed_rad_s)
+
+    def check_speed_cap(self, speed_rad_s: float) -> None:
+        self._speed_codes(speed_rad_s)
+
     def command_position(self, pan_rad, tilt_rad, speed_rad_s=None) -> None:
         c = self.cal
         self._check("pan", pan_rad, c.pan.min_rad, c.pan.max_rad, "deg")
         self._check("tilt", tilt_rad, c.tilt.min_rad, c.tilt.max_rad, "deg")
-        if speed_rad_s is None:
-            vv, ww = c.pan.max_speed_code, c.tilt.max_speed_code
-        else:
-            vv, ww = c.pan.speed_code(speed_rad_s), c.tilt.speed_code(speed_rad_s)
+        vv, ww = self._speed_codes(speed_rad_s)  # the fastest codes not above the cap
         pkt = vc.pan_tilt_absolute(1, c.pan.to_counts(pan_rad), c.tilt.to_counts(tilt_rad), vv, ww)
         self.completed.pop(1, None)
         self._transact(vip.COMMAND, pkt, want="ack")
