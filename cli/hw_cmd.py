@@ -2,8 +2,11 @@
 
 Each head moves each axis a little and back and reads it back; the neck its pan; each
 camera gives a frame; the base answers (and, with --move-base, creeps forward and back).
-The round trips are timed. One line per device says ok or what is wrong; --json prints
-the report as JSON. Exit 0: all ok; 1: a device failed; 2: a bad config.
+The round trips are timed. One line per device says ok or what is wrong. Then, when every
+device is ok and the config is a whole rig (both heads and cameras), the rig conformance
+checks (hw.conformance.check_rig: the Rig interface's rules, docs/rig-conformance.md) run
+on its HardwareRig, one line per check (--devices-only skips them). --json prints the
+report as JSON. Exit 0: all ok; 1: a device or a rig check failed; 2: a bad config.
 """
 
 from __future__ import annotations
@@ -39,6 +42,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--timeout-s", type=float, default=5.0, help="per move and per frame (at most 600 s)"
     )
     c.add_argument("--no-cameras", action="store_true", help="check heads and base only")
+    c.add_argument(
+        "--devices-only",
+        action="store_true",
+        help="skip the rig conformance checks (docs/rig-conformance.md) after the devices",
+    )
     c.add_argument("--move-base", action="store_true", help="creep the base 2 cm forward and back")
     c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.set_defaults(func=run_check)
@@ -204,13 +212,46 @@ def run_check(args: argparse.Namespace) -> int:
         finally:
             devs.close()
     ok = all(r["ok"] for r in reports) and bool(reports)
-    if args.json:
-        print(json.dumps({"ok": ok, "devices": reports}, indent=1, allow_nan=False))
-    else:
+    if not args.json:
         for r in reports:
             extra = {k: v for k, v in r.items() if k not in ("device", "ok", "message")}
             status = "ok" if r["ok"] else f"FAILED: {r['message']}"
             print(f"{r['device']:12s} {status}  {json.dumps(extra, allow_nan=False)}")
+    checks, note = _rig_checks(config, args, ok)
+    ok = ok and all(c["status"] != "fail" for c in checks)
+    if args.json:
+        doc = {"ok": ok, "devices": reports, "rig_checks": checks}
+        if note:
+            doc["rig_checks_skipped"] = note
+        print(json.dumps(doc, indent=1, allow_nan=False))
+    elif note:
+        print(f"rig checks skipped: {note}")
     if not reports:
         print("chameleon hw check: the config lists no devices", file=sys.stderr)
     return 0 if ok else 1
+
+
+def _rig_checks(config, args: argparse.Namespace, devices_ok: bool) -> tuple[list[dict], str]:
+    """The rig conformance checks on the config's HardwareRig: (results, why skipped)."""
+    if args.devices_only:
+        return [], "--devices-only"
+    if args.no_cameras:
+        return [], "--no-cameras (the rig checks need frames)"
+    if not devices_ok:
+        return [], "a device failed: fix it first"
+    from hw.conformance import CheckSkipped, check_rig_config
+
+    def show(r) -> None:
+        if not args.json:
+            print(f"rig check {r.name:24s} {r.status.upper() if r.status == 'fail' else r.status}"
+                  f"  {r.message}")  # fmt: skip
+
+    try:
+        results = check_rig_config(config, ready_timeout_s=args.timeout_s, on_result=show)
+    except CheckSkipped as exc:
+        return [], str(exc)
+    except Exception as exc:  # the rig would not open: a failed check, named
+        return [
+            {"check": "open_rig", "status": "fail", "message": f"{type(exc).__name__}: {exc}"}
+        ], ""
+    return [r.as_dict() for r in results], ""

@@ -809,6 +809,45 @@ def check_rig(
     return results
 
 
+def check_rig_config(
+    config,
+    ready_timeout_s: float = 5.0,
+    on_result: Callable[[CheckResult], None] | None = None,
+    **options,
+) -> list[CheckResult]:
+    """Open the HardwareRig of `config` (a hw.hardware_rig.RigConfig or a path to one),
+    wait up to `ready_timeout_s` (s) for a reading of every joint, run `check_rig` on it
+    and close it. CheckSkipped when the config is not a whole rig (both heads, both
+    cameras); the rig's own errors (RigError, RigConfigError) propagate."""
+    import time
+
+    from hw.hardware_rig import HardwareRig, load_rig_config
+
+    if not hasattr(config, "heads"):
+        config = load_rig_config(config)
+    missing = [f"[heads.{s}]" for s in SIDES if s not in config.heads]
+    missing += [f"[cameras.{s}]" for s in SIDES if s not in config.cameras]
+    if missing:
+        raise CheckSkipped(
+            f"{config.path} has no {', '.join(missing)}: the rig checks need both heads and "
+            "both cameras"
+        )
+    rig = HardwareRig(config)
+    try:
+        end = time.monotonic() + ready_timeout_s
+        while not set(JOINTS) <= set(rig.readings().latest()):
+            if time.monotonic() > end:
+                absent = [j for j in JOINTS if j not in rig.readings().latest()]
+                raise CheckSkipped(
+                    f"no readings of {', '.join(absent)} within {ready_timeout_s:g} s of "
+                    "opening the rig"
+                )
+            time.sleep(0.02)
+        return check_rig(rig, on_result=on_result, **options)
+    finally:
+        rig.close()
+
+
 __all__ = [
     "CHECKS",
     "CHECK_NAMES",
@@ -818,5 +857,6 @@ __all__ = [
     "CheckSkipped",
     "RigConformanceError",
     "check_rig",
+    "check_rig_config",
     "run_check",
 ]

@@ -170,7 +170,6 @@ def test_the_hardware_rig_refuses_the_caps_pelco_cannot_keep_and_visca_keeps_the
     res = run_check(rig, "speed_caps")
     assert res.status == "pass", res.message
     notes = dict(n.split(": ", 1) for n in res.message.split(" | "))
-    print(res.message)
     # Pelco-D heads (left, neck): absolute moves carry no speed, so a low cap is refused
     for j in ("left_pan_rad", "left_tilt_rad", "neck_pan_rad"):
         assert notes[j].startswith("refused (") and "carry no speed" in notes[j], notes[j]

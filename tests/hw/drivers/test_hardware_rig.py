@@ -57,7 +57,9 @@ def test_command_settle_and_readings(rig):
     r, ptz, base = rig
     targets = {"left_pan_rad": math.radians(15.0), "right_tilt_rad": math.radians(-10.0)}
     r.command(targets | {"left_focal_mm": 12.0})
-    assert r.wait_settled(timeout_s=5.0)
+    # settled within the tolerances asserted below (the defaults, 0.2 deg and 0.1 mm, let
+    # an axis still creeping in count as arrived): one Pelco count, a tenth of TOL's mm
+    assert r.wait_settled(timeout_s=5.0, tol_rad=TOL / 2, tol_mm=0.002)
     st = r.state()
     assert st.positions.left_pan_rad == pytest.approx(targets["left_pan_rad"], abs=TOL)
     assert st.positions.right_tilt_rad == pytest.approx(targets["right_tilt_rad"], abs=TOL)

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from cli.main import main
+from hw.conformance import CHECK_NAMES
 from hw.errors import DeviceFault
 from hw.hardware_rig import HardwareRig, RigConfigError, load_rig_config
 from hw.interface import JOINTS
@@ -121,6 +122,15 @@ def _open(config) -> HardwareRig:
     return rig
 
 
+def _frame_after(rig: HardwareRig, camera: str, t_s: float):
+    """The camera's first frame exposed from `t_s` on (rig clock)."""
+    for _ in range(20):
+        f = rig.frame(camera, timeout_s=3.0)
+        if f.stamp_s >= t_s:
+            return f
+    raise AssertionError(f"no {camera} frame exposed after {t_s:.3f} s in 20 frames")
+
+
 def _check(intr, want: dict, tol_px: float, tol_dist: float) -> None:
     K = np.array([[want["fx"], 0, want["cx"]], [0, want["fy"], want["cy"]], [0, 0, 1]])
     assert np.allclose(intr.K, K, atol=tol_px), (intr.K, K)
@@ -141,10 +151,15 @@ def test_frames_carry_the_zoom_table_interpolated_at_their_focal_length(config):
 
         # the left head's zoom, moved to 9 mm over Pelco-D and read back
         rig.command({"left_focal_mm": 9.0})
-        assert rig.wait_settled(timeout_s=5.0)
-        fl = rig.frame("left", timeout_s=3.0)
+        # settled within what is asserted below (the default 0.1 mm lets a zoom still
+        # creeping in count as arrived), then a frame exposed after that: the one the
+        # camera buffered before may have been exposed mid-zoom (measured: 0.003 mm short)
+        assert rig.wait_settled(timeout_s=5.0, tol_mm=0.002)
+        fl = _frame_after(rig, "left", rig.now_s())
         f_mm = fl.joints.focal_mm("left")
-        assert f_mm == pytest.approx(9.0, abs=0.01)  # the zoom position's quantisation
+        # Pelco-D zoom counts are 30 mm / 65535 = 0.0005 mm; measured within 0.0002 mm
+        # over 16 moves on a loaded machine, so 0.01 mm leaves a wide margin
+        assert f_mm == pytest.approx(9.0, abs=0.01)
         _check(fl.intrinsics, _by_hand(f_mm), 1e-9, 1e-12)  # at the focal length it read
         # and within the quantisation of 9 mm's hand values: 0.01 mm x 160 px/mm = 1.6 px
         _check(fl.intrinsics, _by_hand(9.0), 1.7, 1e-4)
@@ -159,6 +174,21 @@ def test_hw_check_and_the_mission_rig_open_a_calibrated_config(config, capsys):
     assert report["ok"] and {"left_camera", "right_camera"} <= {
         d["device"] for d in report["devices"]
     }
+    # then the rig conformance checks on its HardwareRig, each with its result: a fixed
+    # neck and lens cannot move, and no fault can be injected into real devices
+    by = {c["check"]: c for c in report["rig_checks"]}
+    assert list(by) == list(CHECK_NAMES)
+    assert {k for k, c in by.items() if c["status"] != "pass"} == {"health_reports_fault"}
+    assert "neck_pan_rad: cannot move" in by["speed_caps"]["message"]
+    # in text, one line per check
+    assert main(["hw", "check", "--rig-config", str(config), "--move-deg", "1"]) == 0
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("rig check ")]
+    assert [ln.split()[2:4] for ln in lines] == [
+        [n, "skip" if n == "health_reports_fault" else "pass"] for n in CHECK_NAMES
+    ]
+    assert main(["hw", "check", "--rig-config", str(config), "--devices-only", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["rig_checks"] == [] and report["rig_checks_skipped"] == "--devices-only"
 
     import argparse
 
