@@ -191,6 +191,13 @@ def test_the_hardware_rig_refuses_the_caps_pelco_cannot_keep_and_visca_keeps_the
 # --- broken rigs: each check fails, saying what broke ------------------------------------------
 
 
+class _AnyCamera(RigWrapper):
+    """Takes any camera name for the left one."""
+
+    def frame(self, camera, timeout_s=1.0):
+        return self.inner.frame(camera if camera == "right" else "left", timeout_s)
+
+
 class _SeqBack(RigWrapper):
     """Every third frame repeats an old seq."""
 
@@ -316,6 +323,7 @@ class _AlwaysHealthy(RigWrapper):
 
 
 BROKEN = [
+    (_AnyCamera, "unknown_names", "frame('middle') returned a frame"),
     (_SeqBack, "frame_sequence", "seq went"),
     (_StampBack, "frame_sequence", "stamp_s went"),
     (_BadImage, "frame_sequence", "8-bit RGB"),
@@ -340,14 +348,9 @@ def test_a_rig_that_breaks_a_rule_fails_that_check(broken, check, says):
     sim = _LiveReadings("flat", "320x240", seed=0) if broken is _LiveReadings else _sim()
     rig = sim if broken is _LiveReadings else broken(sim)
     try:
-        res = run_check(rig, check, Options(inject_fault=lambda _r: _sim_fault(sim), hang_s=2.0))
+        # (the same check passes on the SimRig these wrap: test_every_rig_passes...)
+        res = run_check(rig, check, Options(inject_fault=lambda _r: _sim_fault(sim), hang_s=1.0))
         assert res.status == "fail" and says in res.message, res
-        # and the same check passes on the rig it wraps: the breakage is what fails
-        if broken is not _LiveReadings:
-            fresh = _sim()
-            ok = run_check(fresh, check, Options(inject_fault=_sim_fault))
-            fresh.close()
-            assert ok.status == "pass", ok
     finally:
         if isinstance(rig, _Hangs):
             rig.release.set()

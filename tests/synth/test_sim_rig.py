@@ -337,6 +337,29 @@ def test_health_and_safe_stop():
     assert set(rig.readings().joints()) == set(JOINTS)
 
 
+def test_an_injected_fault_shows_in_health_until_cleared_and_readings_are_snapshots():
+    rig = SimRig("flat", "320x240", seed=0)
+    rig.wait(0.5)
+    rig.inject_fault("right_head", "no reply after 2 tries")
+    rig.wait(0.25)
+    h = rig.health()["right_head"]
+    # not ok, saying why, last answered when the fault came (0.5 s), one error
+    assert (h.ok, h.message, h.last_ok_s, h.errors) == (False, "no reply after 2 tries", 0.5, 1)
+    assert all(d.ok for name, d in rig.health().items() if name != "right_head")
+    rig.clear_fault("right_head")
+    assert rig.health()["right_head"].ok
+    with pytest.raises(ValueError, match="unknown device 'middle_head'; devices are left_head"):
+        rig.inject_fault("middle_head", "x")
+    # readings() is a snapshot: 0.1 s later it still holds what it held, while the rig
+    # read on: 10 ticks (0.01 s) and 3 mid-exposures (k / 30 + 1 / 120 s: 0.758, 0.792
+    # and 0.825 s) in (0.75, 0.85] s
+    snap = rig.readings()
+    n = len(snap.series("left_pan_rad")[0])
+    rig.wait(0.1)
+    assert len(snap.series("left_pan_rad")[0]) == n
+    assert len(rig.readings().series("left_pan_rad")[0]) == n + 13
+
+
 def test_cheap_truth_agrees_with_the_mask():
     """Without a mask, visibility and bbox come from surface samples: within 1 px."""
     from synth.truth import target_truth
