@@ -37,7 +37,8 @@ The rules (one check each, in the order they run):
 The checks move the joints (small moves within the limits, velocities away from the
 nearest end stop) and grab frames, so run it on a rig that is free to move. Times are rig
 time (`now_s`, `wait`), so a simulated rig checks in simulated time; only the hang guard
-(`hang_s`, a SIGALRM timer where the caller is the main thread) uses the wall clock.
+(`hang_s`, a SIGALRM timer where the caller is the main thread) uses the wall clock. A
+call the guard interrupts may leave the rig in any state: close it after such a failure.
 """
 
 from __future__ import annotations

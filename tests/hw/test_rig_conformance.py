@@ -138,7 +138,9 @@ def any_rig(request, recording):
     kind = request.param
     if kind == "hardware":
         rig, ptz = request.getfixturevalue("hardware")
-        yield rig, _mute_left_head(ptz), {}
+        # its clock is the wall clock: on a loaded machine a call may come back late, so
+        # a FrameTimeout (or a buffered frame) may take longer than 0.25 s past its 1 ms
+        yield rig, _mute_left_head(ptz), {"slack_s": 1.0}
         return
     if kind == "replay":
         yield ReplayRig(recording), None, {}
