@@ -196,7 +196,10 @@ def test_visca_serial_move_zoom_completion_and_rejection(until):
             assert until(
                 lambda: abs(head.read_position().pan_rad - math.radians(8.0)) < VISCA_TOL, 3.0
             )
-            assert 1 in head.completed  # the completion arrived once the head was there
+            # the completion arrives once the head is there: the emulator sends it from its
+            # serve loop after the arrival, so it may come after the reading that showed the
+            # head there (on a loaded machine): each read drains the replies that came
+            assert until(lambda: head.read_position() and 1 in head.completed, 2.0)
             head.command_focal(12.0)
             assert until(lambda: abs(head.read_position().focal_mm - 12.0) < 0.01, 4.0)
             # the head's limits are narrower than the driver's: "not executable"
