@@ -19,7 +19,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from hw.interface import Frame, RigWrapper
+from hw.interface import Frame, RigWrapper, StereoPair
 from hw.spec import SIDES
 
 PHASE_COLOURS = {
@@ -31,24 +31,77 @@ PHASE_COLOURS = {
 }
 
 
-#: a key frame is the eye's frame within this of the logged stamp (s; under a frame period)
-KEY_FRAME_MATCH_S = 0.02
+#: tracked looks whose frames the report may show: at most this many, evenly spaced
+TRACK_SAMPLES = 16
+
+
+def track_sample_indices(n: int, samples: int = TRACK_SAMPLES) -> range:
+    """Indices of the tracked looks (of `n`) whose frames are kept: the multiples of the
+    smallest power-of-two stride that leaves at most `samples` of them (a stride only
+    doubles as `n` grows, so a look once dropped is never wanted again)."""
+    stride = 1
+    while -(-n // stride) > samples:
+        stride *= 2
+    return range(0, n, stride)
 
 
 class FrameKeeper(RigWrapper):
-    """Passes everything through and keeps every frame's image as a JPEG (quality 85) by
-    (camera, stamp), for the report's key frames."""
+    """Passes everything through and keeps, as JPEGs (quality 85) by (camera, seq), only
+    the frames the report can show, so its memory is bounded whatever the mission's
+    length: the frames of every detection, the last alignment's check frames, the frames
+    of the tracked looks `track_sample_indices` names and of the last look. A frame waits
+    as pending while the record that may name it is open (a scan under way, a look not
+    yet logged): until the log (`follow(log)`, the mission's MissionLog, read as it
+    grows) gains a record. Without a log it keeps nothing."""
 
-    def __init__(self, rig):
+    def __init__(self, rig, log=None, track_samples: int = TRACK_SAMPLES, quality: int = 85):
         super().__init__(rig)
-        self.jpeg: dict[tuple[str, float], bytes] = {}
+        self.log = log
+        self.track_samples = track_samples
+        self.quality = quality
+        self.jpeg: dict[tuple[str, int], tuple[float, bytes]] = {}
+        self._pending: dict[tuple[str, int], tuple[int, ...]] = {}
+        #: the most frames held at once
+        self.peak = 0
+
+    def follow(self, log) -> None:
+        self.log = log
+
+    def _version(self) -> tuple[int, ...]:
+        log = self.log
+        return tuple(len(x) for x in (log.transitions, log.searches, log.alignments, log.track)) + (
+            len(log.detections),
+        )
+
+    def wanted(self) -> set[tuple[str, int]]:
+        """(camera, seq) of the frames the report shows, as the log stands now."""
+        log = self.log
+        keys = {(d.camera, d.seq) for d in log.detections}
+        if log.alignment is not None:
+            keys |= set(log.alignment.check_seq.items())
+        n = len(log.track)
+        for i in track_sample_indices(n, self.track_samples):
+            keys |= set(log.track[i].seq.items())
+        if n:
+            keys |= set(log.track[-1].seq.items())
+        return keys
 
     def _keep(self, f: Frame) -> Frame:
+        if self.log is None:
+            return f
         import cv2
 
-        ok, buf = cv2.imencode(".jpg", f.image[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), 85])
+        version = self._version()
+        self._pending = {k: v for k, v in self._pending.items() if v == version}
+        wanted = self.wanted()
+        self.jpeg = {k: v for k, v in self.jpeg.items() if k in wanted or k in self._pending}
+        ok, buf = cv2.imencode(
+            ".jpg", f.image[:, :, ::-1], [int(cv2.IMWRITE_JPEG_QUALITY), self.quality]
+        )
         if ok:
-            self.jpeg[(f.camera, round(f.stamp_s, 9))] = buf.tobytes()
+            self.jpeg[f.key] = (f.stamp_s, buf.tobytes())
+            self._pending[f.key] = version
+        self.peak = max(self.peak, len(self.jpeg))
         return f
 
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
@@ -56,6 +109,12 @@ class FrameKeeper(RigWrapper):
 
     def capture(self, cameras=SIDES, timeout_s: float = 1.0) -> dict[str, Frame]:
         return {c: self._keep(f) for c, f in self.inner.capture(cameras, timeout_s).items()}
+
+    def capture_pair(
+        self, timeout_s: float = 1.0, max_skew_s: float = 0.02, max_grabs: int = 8
+    ) -> StereoPair:
+        pair = self.inner.capture_pair(timeout_s, max_skew_s, max_grabs)
+        return StereoPair(self._keep(pair.left), self._keep(pair.right))
 
 
 def _png(fig) -> str:
@@ -192,38 +251,37 @@ def _footprints(log) -> str:
 
 
 def _key_frames(log, keeper, truths) -> list[tuple[str, str]]:
-    """[(caption, base64 jpeg)] of the key frames with the detection drawn."""
+    """[(caption, base64 jpeg)] of the key frames with the mission's pixel (green circle)
+    and the true centre (magenta cross) drawn; frames are named by (camera, seq)."""
     if keeper is None:
         return []
     import cv2
 
-    wants: list[tuple[str, float, str]] = []
+    wants: list[tuple[str, int | None, str]] = []
     if log.detection is not None:
-        wants.append((log.detection.camera, log.detection.stamp_s, "scan detection"))
-    if log.alignment is not None and log.alignment.check_stamp_s is not None:
-        for s in SIDES:
-            wants.append((s, log.alignment.check_stamp_s, "after alignment"))
-    if log.track:
-        for s in SIDES:
-            wants.append((s, log.track[len(log.track) // 2].stamp_s, "mid-track"))
-            wants.append((s, log.track[-1].stamp_s, "last tracked frame"))
-    px = {(r.camera, round(r.stamp_s, 9)): r.center_px for r in log.telemetry}
-    stamps = {s: sorted(t for c, t in keeper.jpeg if c == s) for s in SIDES}
+        wants.append((log.detection.camera, log.detection.seq, "scan detection"))
+    if log.alignment is not None:
+        for s, seq in sorted(log.alignment.check_seq.items()):
+            wants.append((s, seq, "after alignment"))
+    n = len(log.track)
+    if n:
+        kept = track_sample_indices(n, keeper.track_samples)
+        mid = min(kept, key=lambda i: abs(i - n // 2))
+        for i, what in ((mid, f"tracked frame {mid + 1} of {n}"), (n - 1, "last tracked frame")):
+            for s in SIDES:
+                wants.append((s, log.track[i].seq.get(s), what))
+    px = {(r.camera, r.seq): r.center_px for r in log.telemetry}
     out = []
-    for cam, want_s, what in wants:
-        # the log keeps one stamp per stereo look; the eyes expose apart (the realistic
-        # profile's left-right offset), so take that eye's frame nearest to it
-        near = [t for t in stamps.get(cam, []) if abs(t - want_s) <= KEY_FRAME_MATCH_S]
-        if not near:
+    for cam, seq, what in wants:
+        held = keeper.jpeg.get((cam, seq))
+        if seq is None or held is None:
             continue
-        stamp = min(near, key=lambda t: abs(t - want_s))
-        key = (cam, round(stamp, 9))
-        data = keeper.jpeg[key]
+        stamp, data = held
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-        uv = px.get(key)
+        uv = px.get((cam, seq))
         if uv is not None:
             cv2.circle(img, (int(round(uv[0])), int(round(uv[1]))), 9, (0, 220, 0), 1)
-        t = truths.get(cam, stamp) if truths is not None else None
+        t = truths.get(cam, seq=seq) if truths is not None else None
         if t is not None and t.target.visible and t.target.center_px is not None:
             u, v = (int(round(c)) for c in t.target.center_px)
             cv2.drawMarker(img, (u, v), (255, 0, 255), cv2.MARKER_CROSS, 8, 1)
@@ -268,20 +326,26 @@ def table(doc: dict, keys: Iterable[tuple[str, str]]) -> str:
 
 
 MISSION_TABLE = (
-    ("outcome", "mission.outcome"),
+    ("outcome", "outcome"),
+    ("message", "message"),
     ("success", "mission.success"),
-    ("reason", "mission.reason"),
-    ("search mode", "mission.search_mode"),
+    ("rig", "rig.kind"),
+    ("realism", "rig.realism"),
+    ("truth", "evaluation.truth"),
+    ("frames without truth", "evaluation.frames_without_truth"),
+    ("search mode", "config.search_mode"),
     ("scans until detection", "mission.search_totals.scans"),
     ("images until detection", "mission.search_totals.images"),
     ("body rotations until detection", "mission.search_totals.body_rotations"),
     ("time to detect (s)", "mission.search_totals.time_to_detect_s"),
     ("vantage shifts", "mission.search_totals.vantage_shifts"),
+    ("detection bearing error (deg)", "evaluation.detection.bearing_error_deg.angle"),
     ("detection azimuth error (deg)", "evaluation.detection.bearing_error_deg.azimuth"),
     ("detection elevation error (deg)", "evaluation.detection.bearing_error_deg.elevation"),
     ("detection range error (m)", "evaluation.detection.range_error_m"),
     ("body heading error (deg)", "evaluation.alignment.body_error_deg"),
     ("tracked frames", "evaluation.tracking.frames"),
+    ("tracked frames without truth", "evaluation.tracking.frames_without_truth"),
     ("filter px RMS", "evaluation.tracking.filter_px.rms"),
     ("filter px max", "evaluation.tracking.filter_px.max"),
     ("refined px RMS", "evaluation.tracking.refined_px.rms"),
@@ -291,12 +355,10 @@ MISSION_TABLE = (
     ("world error RMS (m)", "evaluation.tracking.world_m.rms"),
     ("world error max (m)", "evaluation.tracking.world_m.max"),
     ("target off image centre RMS (px)", "evaluation.tracking.centring_px.rms"),
-    ("realism", "evaluation.realism"),
-    ("filter world error RMS (m)", "evaluation.track_world_m.rms"),
-    ("filter world error max (m)", "evaluation.track_world_m.max"),
     ("predicted frames", "evaluation.predicted_frames"),
     ("false scan detections", "evaluation.false_detections"),
     ("why (truth)", "evaluation.why"),
+    ("no truth", "evaluation.message"),
     ("rig seconds", "benchmark.rig_s"),
     ("rig s per wall s", "benchmark.rig_per_wall"),
 )
@@ -352,11 +414,17 @@ def mission_report(doc: dict, log, truths, keeper: FrameKeeper | None = None) ->
             "<h2>Key frames</h2><p>green circle: the mission's estimate; magenta cross: "
             f'the true centre</p><div class="frames">{figs}</div>'
         )
-    return page(f"chameleon mission: {doc.get('scene')} seed {doc.get('seed')}", "".join(parts))
+    rig = doc.get("rig", {})
+    what = (
+        f"{rig.get('scene')} seed {rig.get('seed')}"
+        if rig.get("kind") == "simulator"
+        else str(rig.get("rig_config") or rig.get("recording"))
+    )
+    return page(f"chameleon mission: {what}", "".join(parts))
 
 
 def _summary(doc: dict, log) -> str:
-    bits = [f"outcome {log.outcome}", log.reason]
+    bits = [f"outcome {doc.get('outcome', log.outcome)}", log.reason]
     bits += log.degraded_reasons
     return "; ".join(b for b in bits if b)
 

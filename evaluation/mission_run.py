@@ -1,0 +1,204 @@
+"""One mission runner for every rig: `run_mission(mission_rig, config, out)` runs the
+search-align-zoom-track mission (control.mission) on a simulated, replayed or hardware
+rig (evaluation.mission_rigs), scores it against whatever truth the rig has, writes
+OUT/mission.json (docs/formats/mission.md, docs/schemas/mission.schema.json),
+OUT/telemetry.csv and OUT/report.html, and returns the document.
+
+The rig is wrapped, inside out: `FrameLog` (every frame the rig returned, on its own
+clock), `MissionClock` (times from the mission's start), `BlackEye` (`fail_eye`), a
+`Recorder` (`record`: OUT/frames, replayable), `FrameKeeper` (the report's key frames);
+the mission gets a `rig_view` of that, through which neither the rig nor a truth can be
+reached. Whatever rig it is:
+
+- a device failure (`RigError`) stops the rig safely (`safe_stop`) and ends the mission
+  as failed, naming the device (`error`);
+- KeyboardInterrupt (Ctrl-C; SIGTERM where the caller turns it into one, as
+  `chameleon` does) stops the rig safely and writes the partial log, marked interrupted;
+- the rig is stopped safely and closed at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
+from pathlib import Path
+from typing import Any
+
+from control.mission import Mission, MissionConfig
+from evaluation.faults import BlackEye
+from evaluation.figures import stats
+from evaluation.mission_rigs import MissionRig
+from evaluation.mission_scoring import FrameTruths, evaluate_mission, telemetry_csv
+from evaluation.mission_wrappers import MissionClock
+from evaluation.report_html import FrameKeeper, mission_report
+from hw.atomic_io import write_json_atomic, write_text_atomic
+from hw.errors import RigError
+from hw.interface import rig_view
+
+SCHEMA = "chameleon.mission/2"
+#: the paper's timeline (Sec. 6): scans at 11 and 15 s, alignment ~23 s, long focus ~40 s
+PAPER_TIMELINE_S = {"search_end": 15.0, "align_end": 23.0, "zoom_end": 40.0}
+#: outcome of a mission stopped by Ctrl-C or a kill
+INTERRUPTED = "interrupted"
+
+
+def _no_truth(key):
+    raise KeyError(key)
+
+
+def config_json(cfg: MissionConfig, fail_eye: tuple[str, float] | None, record: bool) -> dict:
+    """The mission's settings as the document records them (degrees at the edge)."""
+    return {
+        "search_mode": cfg.search_mode,
+        "roi_deg": [math.degrees(cfg.roi_rad[0]), math.degrees(cfg.roi_rad[1])],
+        "track_frames": cfg.track_frames,
+        "follow": cfg.follow,
+        "search_budget_s": cfg.search_budget_s,
+        "shift_budget_m": cfg.shift_budget_m,
+        "fail_eye": None if fail_eye is None else {"camera": fail_eye[0], "from_s": fail_eye[1]},
+        "record": record,
+    }
+
+
+def plan_check(mrig: MissionRig, cfg: MissionConfig) -> None:
+    """Plan the search on the rig (PlanError for a ROI it cannot scan), before anything
+    is written or wrapped."""
+    Mission(rig_view(mrig.rig), cfg)
+
+
+def run_mission(
+    mrig: MissionRig,
+    cfg: MissionConfig,
+    out: str | Path,
+    *,
+    fail_eye: tuple[str, float] | None = None,
+    record: bool = False,
+    around: Callable[[Callable[[], str]], AbstractContextManager] | None = None,
+) -> dict[str, Any]:
+    """Run the mission on `mrig` with `cfg`, write OUT/mission.json, telemetry.csv and
+    report.html, and return the mission document (module doc). `fail_eye` (camera, T s
+    of mission time) blackens that eye from T on; `record` records every capture under
+    OUT/frames; `around(status)` is entered around the mission (e.g. a progress line
+    printing `status()`, SIGTERM handling). Raises PlanError, having written nothing and
+    closed the rig, when the search cannot be planned."""
+    out = Path(out)
+    t_wall = time.perf_counter()
+    base = mrig.rig
+    try:
+        plan_check(mrig, cfg)
+    except BaseException:
+        base.close()
+        raise
+    origin_s = base.now_s()
+    # a simulated clock starting at 0 needs no shift
+    rig = base if origin_s == 0.0 else MissionClock(base, origin_s)
+    wrapped = rig if fail_eye is None else BlackEye(rig, *fail_eye)
+    recorder = None
+    if record:
+        from synth.replay import Recorder
+
+        recorder = Recorder(
+            wrapped, out / "frames", header=mrig.record_header, truth=mrig.record_truth
+        )
+        wrapped = recorder
+    keeper = FrameKeeper(wrapped)
+    view = rig_view(keeper)
+    mission = Mission(view, cfg)
+    keeper.follow(mission.log)
+
+    def status() -> str:
+        done = "/".join(p.phase for p in mission.log.phases) or "-"
+        n = len(mission.log.track)
+        return f"rig {rig.now_s():.1f} s, done: {done}, tracked {n}/{cfg.track_frames} frames"
+
+    error: RigError | None = None
+    stopped_by: str | None = None
+    health: dict[str, bool] = {}
+    try:
+        with around(status) if around is not None else nullcontext():
+            log = mission.run()
+    except RigError as exc:  # a device failed: stop everything, say which device
+        error, log = exc, mission.log
+        log.success, log.outcome = False, "failed"
+        log.reason = f"device {exc.device} failed: {exc.message}"
+    except KeyboardInterrupt as exc:  # Ctrl-C or a kill: the partial log, marked
+        stopped_by, log = getattr(exc, "signal_name", "SIGINT"), mission.log
+        log.success, log.reason = False, f"interrupted by {stopped_by}"
+    finally:
+        rig_s = rig.now_s()
+        try:
+            health = {d: h.ok for d, h in base.health().items()}
+        except RigError:
+            health = {}
+        try:
+            base.safe_stop()
+        except RigError:
+            pass
+        base.close()
+        if recorder is not None:
+            from synth.replay import drop_unindexed
+
+            drop_unindexed(out / "frames")
+    wall_s = time.perf_counter() - t_wall
+    truth, truth_note = None, None
+    try:
+        truth = mrig.truth_after(base)
+    except KeyError as exc:
+        truth_note = f"the truth could not be matched: {exc.args[0] if exc.args else exc}"
+    truths = FrameTruths(truth.by_seq if truth is not None else _no_truth, log)
+    if truth is None:
+        evaluation: dict[str, Any] = {
+            "truth": None,
+            "message": truth_note
+            or "no truth source: a real rig's mission is not scored (the emulated rig's "
+            "truth: --truth DIR)",
+        }
+    else:
+        evaluation = {
+            "truth": truth.info["source"],
+            **evaluate_mission(log, truths, mrig.has_target),
+        }
+    ages = [a for *_, a in base.frames]
+    doc: dict[str, Any] = {
+        "schema": SCHEMA,
+        "outcome": INTERRUPTED if stopped_by is not None else log.outcome,
+        "message": log.reason,
+        "degraded_reasons": list(log.degraded_reasons),
+        "error": None if error is None else {"device": error.device, "message": error.message},
+        "interrupted": None if stopped_by is None else {"signal": stopped_by, "rig_s": rig_s},
+        "rig": {
+            "kind": mrig.kind,
+            "realism": mrig.realism,
+            "resolution": base.resolution,
+            "spec": base.spec.name,
+            **mrig.describe,
+            "clock_origin_s": origin_s,
+            "frames": {s: base.counts().get(s, 0) for s in ("left", "right")},
+            "joints_age_s": stats(ages),
+            "health_ok": health,
+        },
+        "target": mrig.target,
+        "config": config_json(cfg, fail_eye, record),
+        "mission": log.to_json(),
+        "truth": None if truth is None else truth.info,
+        "evaluation": evaluation,
+        "benchmark": {"rig_s": rig_s, "wall_s": wall_s, "rig_per_wall": rig_s / wall_s},
+        "paper_timeline_s": PAPER_TIMELINE_S,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "mission.json", doc, nonfinite="null")
+    write_text_atomic(out / "telemetry.csv", telemetry_csv(log, truths))
+    write_text_atomic(
+        out / "report.html", mission_report(doc, log, truths if truth else None, keeper)
+    )
+    return doc
+
+
+def exit_code(doc: dict[str, Any]) -> int:
+    """The command's exit status for a mission document: 130 interrupted, 0 for a
+    mission that did its job (success or degraded), 1 otherwise."""
+    if doc["outcome"] == INTERRUPTED:
+        return 130
+    return 0 if doc["mission"]["success"] else 1
