@@ -141,6 +141,7 @@ def run_mission(
             from synth.replay import drop_unindexed
 
             drop_unindexed(out / "frames")
+    keeper.settle()
     wall_s = time.perf_counter() - t_wall
     truth, truth_note = None, None
     try:

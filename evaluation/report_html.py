@@ -86,6 +86,13 @@ class FrameKeeper(RigWrapper):
             keys |= set(log.track[-1].seq.items())
         return keys
 
+    def settle(self) -> None:
+        """The mission is over: drop every frame the report does not show."""
+        if self.log is not None:
+            wanted = self.wanted()
+            self.jpeg = {k: v for k, v in self.jpeg.items() if k in wanted}
+        self._pending = {}
+
     def _keep(self, f: Frame) -> Frame:
         if self.log is None:
             return f

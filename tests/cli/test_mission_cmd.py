@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import cli.main as cli_main
+from tests.evaluation.mission_schema import check as check_schema
 
 
 def _run(capsys, *argv):
@@ -24,9 +25,15 @@ def test_default_mission_on_the_sand_scene(capsys, tmp_path):
     assert rc == 0, out
     for phase in ("SEARCH", "ALIGN", "ZOOM", "TRACK"):
         assert phase in out
-    assert "result: success" in out and '"rig_per_wall"' in out
+    # one verdict line
+    assert [ln for ln in out.splitlines() if ln.startswith(("outcome:", "result:"))] == [
+        "outcome: success (tracked 40 frames)"
+    ]
+    assert '"rig_per_wall"' in out
     d = json.loads((tmp_path / "mission.json").read_text())
-    assert d["schema"] == "chameleon.mission/1" and d["scene"] == "sand"
+    check_schema(d)
+    assert d["schema"] == "chameleon.mission/2" and d["rig"]["scene"] == "sand"
+    assert d["rig"]["kind"] == "simulator" and d["truth"] == {"source": "simulator"}
     m, ev = d["mission"], d["evaluation"]
     assert m["success"] and [p["phase"] for p in m["phases"]] == [
         "SEARCH",
@@ -38,7 +45,7 @@ def test_default_mission_on_the_sand_scene(capsys, tmp_path):
     e = ev["detection"]["bearing_error_deg"]
     assert abs(e["azimuth"]) < 0.3 and abs(e["elevation"]) < 0.3
     assert abs(ev["alignment"]["body_error_deg"]) < 1.0
-    assert ev["realism"] == "ideal" and d["outcome"] == "success" and d["error"] is None
+    assert d["rig"]["realism"] == "ideal" and d["outcome"] == "success" and d["error"] is None
     t = ev["tracking"]
     assert t["refined_px"]["rms"] < 3.0 and t["refined_px"]["max"] < 5.0
     assert len(ev["tracking"]["per_frame"]) == 40
@@ -119,6 +126,7 @@ def test_scene_without_target_searches_60_s_and_exits_1(capsys, tmp_path):
     assert rc == 1
     assert "outcome: no target found" in out and "the scene has no target" in out
     d = json.loads((tmp_path / "m" / "mission.json").read_text())
+    check_schema(d)
     m = d["mission"]
     assert d["target"] is None and m["outcome"] == "no target found"
     assert m["detection"] is None and m["scan_detections"] == []  # no false lock
@@ -151,8 +159,10 @@ def test_fixed_mode_and_a_failing_eye(capsys, tmp_path):
     )
     assert rc == 0, out
     d = json.loads((tmp_path / "mission.json").read_text())
+    check_schema(d)
     m = d["mission"]
-    assert d["search_mode"] == m["search_mode"] == "fixed"
+    assert d["config"]["search_mode"] == m["search_mode"] == "fixed"
+    assert d["config"]["fail_eye"] == {"camera": "right", "from_s": 4.0}
     s0 = m["searches"][0]
     assert s0["neck_travel_deg"] == 0.0 and s0["body_rotations"] >= 2
     assert m["outcome"] == "degraded" and any(
@@ -228,6 +238,7 @@ def test_a_failing_device_stops_the_mission_safely(capsys, tmp_path, monkeypatch
     assert rc == 1
     assert "safe stop: device left_camera failed" in out
     d = json.loads((tmp_path / "mission.json").read_text())
+    check_schema(d)
     assert d["outcome"] == "failed"
     assert d["error"] == {"device": "left_camera", "message": "no frame within 1 s"}
     assert "left_camera" in d["message"] and d["mission"]["success"] is False
@@ -290,8 +301,9 @@ def test_realistic_default_mission_succeeds_aligned(capsys, tmp_path, scene):
     # and acceleration limits of the base, calibration errors, motion blur, sensor noise
     rc, out, _ = _run(capsys, "mission", "--scene", scene, "--no-progress", "--out", str(tmp_path))
     d = json.loads((tmp_path / "mission.json").read_text())
+    check_schema(d)
     ev = d["evaluation"]
-    assert ev["realism"] == "realistic"
+    assert d["rig"]["realism"] == "realistic"
     assert rc == 0 and d["outcome"] == "success", (d["outcome"], d["mission"]["degraded_reasons"])
     assert abs(ev["alignment"]["body_error_deg"]) < REALISTIC_BODY_TOL_DEG
     track = d["mission"]["track"]
@@ -306,3 +318,25 @@ def test_realistic_default_mission_succeeds_aligned(capsys, tmp_path, scene):
     t = ev["tracking"]
     assert t["refined_px"]["rms"] <= 4.02 and t["refined_px"]["max"] <= 7.48
     assert t["world_m"]["max"] <= 0.574
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["--scene", "flat"], "--scene"),
+        (["--target-xyz", "3,1,0"], "--target-xyz"),
+        (["--target-speed-m-s", "0.3"], "--target-speed-m-s"),
+        (["--target-heading-deg", "0"], "--target-heading-deg"),
+        (["--realism", "ideal"], "--realism"),
+        (["--resolution", "640x480"], "--resolution"),
+        (["--seed", "3"], "--seed"),
+    ],
+)
+def test_simulator_only_flags_are_refused_on_a_hardware_rig(capsys, tmp_path, argv, flag):
+    # refused before any device is opened (the config need not exist) and before writing
+    rc, _, err = _run(
+        capsys, "mission", "--rig-config", str(tmp_path / "rig.toml"), *argv,
+        "--out", str(tmp_path / "o"),
+    )  # fmt: skip
+    assert rc == 2 and f"{flag} acts on the simulator only" in err, err
+    assert not (tmp_path / "o").exists()

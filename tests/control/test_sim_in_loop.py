@@ -15,7 +15,6 @@ the run through the frames it logged.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -25,9 +24,10 @@ import pytest
 
 from cli.experiment_cmd import placements
 from control.mission import Mission, MissionConfig
-from evaluation.mission_scoring import FrameTruths, evaluate, score_mission
+from evaluation.faults import BlackEye
+from evaluation.mission_scoring import FrameTruths, evaluate_mission
 from hw.errors import FrameTimeout
-from hw.interface import Rig, RigWrapper, rig_view
+from hw.interface import rig_view
 from synth.scene import compile_scene, load_scene, target_rest_position
 from synth.sim_rig import SimRig
 
@@ -47,28 +47,12 @@ REFINED_RMS_TOL_PX = 5.0  # the issue's bound; measured 0.4-1.6
 PAPER_ENVELOPE_PX = 15.0  # the paper's +/-15 px; measured max 7.6 (head-on at 0.5 m/s)
 
 
-class _BlackEye(RigWrapper):
-    """Camera `side` returns black images from rig time `t0_s` on (a dead sensor)."""
-
-    capture = Rig.capture  # through frame() below
-
-    def __init__(self, rig, side: str, t0_s: float):
-        super().__init__(rig)
-        self.side, self.t0 = side, t0_s
-
-    def frame(self, camera, timeout_s=1.0):
-        f = self.inner.frame(camera, timeout_s)
-        if camera == self.side and f.stamp_s >= self.t0:
-            f = dataclasses.replace(f, image=np.zeros_like(f.image))
-        return f
-
-
-class _DeadEye(_BlackEye):
-    """Camera `side` delivers no frames from rig time `t0_s` on: FrameTimeout, as a camera
+class _DeadEye(BlackEye):
+    """Camera `side` delivers no frames from rig time `from_s` on: FrameTimeout, as a camera
     whose cable is cut (the rig's clock moves on by the timeout)."""
 
     def frame(self, camera, timeout_s=1.0):
-        if camera == self.side and self.inner.now_s() >= self.t0:
+        if camera == self.side and self.inner.now_s() >= self.from_s:
             self.inner.wait(timeout_s)
             raise FrameTimeout(f"{camera}_camera", f"no frame within {timeout_s:g} s")
         return self.inner.frame(camera, timeout_s)
@@ -86,13 +70,12 @@ def _run(scene, trajectory=None, xy=None, fail=None, seed=0, bury=False, **cfg):
     if fail is None:
         view = rig.rig_view()
     else:
-        kind = _DeadEye if len(fail) == 3 and fail[2] == "timeout" else _BlackEye
+        kind = _DeadEye if len(fail) == 3 and fail[2] == "timeout" else BlackEye
         view = rig_view(kind(rig, fail[0], fail[1]))
     log = Mission(view, MissionConfig(**cfg)).run()
     truths = FrameTruths.from_sim(rig, log)
-    ev = evaluate(log, rig.truth)
-    sc = score_mission(log, truths, True)
-    sc["refined_px"] = _refined(log, truths)
+    ev = evaluate_mission(log, truths, True)
+    sc = {**ev, "refined_px": _refined(log, truths)}
     rig.close()
     return log, ev, sc, rig
 
@@ -169,7 +152,7 @@ def test_other_search_modes_find_a_side_target(mode):
     t = log.search_totals()
     if mode == "fixed":
         assert t["neck_travel_deg"] == 0.0 and t["body_rotations"] > 2
-    assert math.hypot(*ev["detection"]["bearing_error_deg"].values()) <= BEARING_TOL_DEG
+    assert ev["detection"]["bearing_error_deg"]["angle"] <= BEARING_TOL_DEG
 
 
 def test_a_target_hidden_from_the_start_is_found_after_a_vantage_shift():
@@ -180,7 +163,7 @@ def test_a_target_hidden_from_the_start_is_found_after_a_vantage_shift():
     assert log.outcome == "detected", f"{log.reason}; {sc['why']}"
     assert log.vantages, "found without moving: the box did not hide it"
     assert sum(v.distance_m for v in log.vantages) <= 8.0 + 1e-6
-    assert math.hypot(*ev["detection"]["bearing_error_deg"].values()) <= BEARING_TOL_DEG
+    assert ev["detection"]["bearing_error_deg"]["angle"] <= BEARING_TOL_DEG
 
 
 def test_no_target_searches_60_s_without_a_false_lock():
@@ -231,7 +214,7 @@ def test_a_manoeuvring_target_is_tracked_within_the_envelope():
     r = sc["refined_px"]
     assert r["rms"] <= REFINED_RMS_TOL_PX and r["max"] <= PAPER_ENVELOPE_PX, r
     # the filter's world position against truth: reported, and within half a metre
-    assert sc["track_world_m"]["rms"] < 0.5
+    assert sc["tracking"]["world_m"]["rms"] < 0.5
     assert sc["predicted_frames"] <= 0.1 * frames
 
 
@@ -246,7 +229,7 @@ def test_head_on_target_at_half_a_metre_per_second_keeps_its_distance():
     assert min(t.range_m for t in log.track) >= 2.0  # backs off faster than 0.3 m/s
     assert min(t.drive[0] for t in log.track) < -0.35
     assert sc["refined_px"]["max"] <= PAPER_ENVELOPE_PX
-    assert sc["track_world_m"]["max"] < 0.5
+    assert sc["tracking"]["world_m"]["max"] < 0.5
 
 
 def test_target_behind_a_box_is_lost_predicted_and_reacquired():
@@ -274,7 +257,7 @@ def test_target_behind_a_box_is_lost_predicted_and_reacquired():
     assert np.max(jumps) < 1.5 and np.median(jumps) < 0.02
     # after the re-search the range comes from a measurement, not the default
     assert all(d.range_source != "default" for d in log.detections)
-    assert sc["track_world_m"]["rms"] < 0.5
+    assert sc["tracking"]["world_m"]["rms"] < 0.5
 
 
 # -- an eye failing -------------------------------------------------------------------
@@ -294,6 +277,10 @@ def test_mission_completes_with_one_eye(side, t0_s, how):
     assert late and all(side not in t.center_px for t in late)
     assert sum(other in t.center_px for t in late) >= 0.9 * len(late)
     assert sc["refined_px"]["max"] <= PAPER_ENVELOPE_PX
+    # the body's heading is scored from the eye that is alive at the check look
+    al = ev["alignment"]
+    assert al["camera"] == (other if t0_s < 2.0 else "left")
+    assert abs(al["body_error_deg"]) <= BODY_TOL_DEG
 
 
 #: a one-eyed start on sand ranges the target from its known size: measured detection
@@ -311,7 +298,7 @@ def test_one_eyed_start_on_sand_ranges_by_the_targets_size():
     assert log.success, log.reason
     assert log.detection.range_source == "monocular known size"
     assert abs(ev["detection"]["range_error_m"]) <= ONE_EYED_RANGE_TOL_M
-    assert sc["track_world_m"]["rms"] <= ONE_EYED_WORLD_RMS_TOL_M
+    assert sc["tracking"]["world_m"]["rms"] <= ONE_EYED_WORLD_RMS_TOL_M
 
 
 # -- determinism ----------------------------------------------------------------------
