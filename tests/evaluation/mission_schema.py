@@ -24,13 +24,14 @@ def check(doc: dict) -> None:
 
 def key_paths(doc, depth: int = 2, prefix: str = "") -> set[str]:
     """The dotted key paths of the nested dicts of `doc`, `depth` levels down, but for
-    those below "truth" (what a truth source records of itself differs by source)."""
+    those below "truth" (what a truth source records of itself differs by source) and
+    "target" (a record only where the rig knows the target: the simulator)."""
     out = set()
     if depth < 0 or not isinstance(doc, dict):
         return out
     for k, v in doc.items():
         p = f"{prefix}{k}"
         out.add(p)
-        if p != "truth":
+        if p not in ("truth", "target"):
             out |= key_paths(v, depth - 1, p + ".")
     return out

@@ -23,6 +23,9 @@ from pathlib import Path
 
 import pytest
 
+from tests.evaluation.mission_schema import check as check_schema
+from tests.evaluation.mission_schema import key_paths
+
 ROOT = Path(__file__).resolve().parents[3]
 
 # Measured with benchmarks/bench_emulated_rig.py (Pelco-D at 9600 baud polled at 10 Hz,
@@ -132,8 +135,17 @@ def _closed_loop_run(tmp_path: Path) -> None:
     assert m.returncode == 0, m.stdout[-3000:] + m.stderr[-3000:]
     assert rc == 0, emu_err.read_text()[-3000:]
     doc = json.loads((out / "mission.json").read_text())
-    assert doc["outcome"] == "success", doc["message"]
+    check_schema(doc)
+    # the job done; on a loaded machine graded degraded (measured: 5 of 10 frames
+    # predicted, not measured, on main too, whose hardware document said "success")
+    assert doc["mission"]["success"], doc["message"]
+    assert doc["outcome"] in ("success", "degraded"), doc["degraded_reasons"]
+    assert doc["rig"]["kind"] == "hardware" and doc["rig"]["realism"] == "emulated devices"
+    # times run from the mission's start, not the machine's monotonic clock
+    assert doc["rig"]["clock_origin_s"] > 0
+    assert 0 <= doc["mission"]["phases"][0]["start_s"] < 1.0
     ev = doc["evaluation"]
+    assert ev["truth"] == doc["truth"]["source"] == "emulator"
 
     # every frame the mission used is matched to a served frame, stamps agree
     for side, match in doc["truth"]["match"].items():
@@ -156,6 +168,79 @@ def _closed_loop_run(tmp_path: Path) -> None:
     served = (emu_dir / "truth" / "left.jsonl").read_text().splitlines()
     assert len(served) >= doc["rig"]["frames"]["left"]
     assert (emu_dir / "truth" / "commands.jsonl").read_text().strip()
+
+
+def _emulated_missions(tmp_path: Path, missions: list[list[str]]) -> list[tuple]:
+    """`chameleon emulate rig` (sand, seed 0, 10 fps) as a process and each mission of
+    `missions` (extra argv) against it in turn: [(CompletedProcess, mission.json)]."""
+    emu_dir = tmp_path / "emu"
+    emu = _start(["emulate", "rig", "--scene", "sand", "--seed", "0", "--dir", str(emu_dir),
+                  "--fps", "10"], tmp_path / "emulator.stderr")  # fmt: skip
+    done = []
+    try:
+        ready = _ready_line(emu, timeout_s=120)
+        for k, argv in enumerate(missions):
+            out = tmp_path / f"mission{k}"
+            m = subprocess.run(
+                [sys.executable, "-m", "cli.main", "mission", "--rig-config",
+                 ready["rig_config"], "--no-progress", "--out", str(out), *argv],
+                cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
+                capture_output=True, text=True, timeout=300,
+            )  # fmt: skip
+            path = out / "mission.json"
+            assert path.is_file(), m.stdout[-3000:] + m.stderr[-3000:]
+            done.append((m, json.loads(path.read_text())))
+    finally:
+        emu.send_signal(signal.SIGINT)
+        try:
+            emu.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            emu.kill()
+            emu.wait()
+    return done
+
+
+def test_mission_flags_act_on_the_hardware_rig(tmp_path, capsys):
+    """Through the emulated devices: --search synchronous searches with synchronous eyes,
+    --fail-eye left@0 blackens the left camera's frames (the left eye fails and takes no
+    part after), the same mission.json keys as the simulator's; without --truth the
+    mission is not scored, and the document says so."""
+    from cli.main import main
+
+    (scored, a), (unscored, b) = _emulated_missions(
+        tmp_path,
+        [
+            ["--truth", str(tmp_path / "emu"), "--search", "synchronous", "--fail-eye",
+             "left@0", "--frames", "5", "--search-budget-s", "30"],
+            ["--frames", "1", "--search-budget-s", "2", "--shift-budget-m", "0"],
+        ],
+    )  # fmt: skip
+    for doc in (a, b):
+        check_schema(doc)
+    m = a["mission"]
+    assert a["config"]["search_mode"] == m["search_mode"] == "synchronous"
+    assert m["searches"] and all(s["mode"] == "synchronous" for s in m["searches"])
+    assert a["config"]["fail_eye"] == {"camera": "left", "from_s": 0.0}
+    failed = [e for e in m["events"] if e["kind"] == "eye_failed"]
+    assert failed and "left" in failed[0]["message"], m["events"]
+    t_fail = failed[0]["stamp_s"]
+    assert all(d["camera"] == "right" for d in m["scan_detections"] if d["stamp_s"] > t_fail)
+    assert all("left" not in t["center_px"] for t in m["track"])
+    if m["alignment"] is not None:
+        assert set(m["alignment"]["check_seq"]) == {"right"}
+        assert a["evaluation"]["alignment"]["camera"] == "right"
+    assert a["evaluation"]["truth"] == "emulator"
+    # the emulated rig's document has the simulator's keys
+    assert main(["mission", "--scene", "sand", "--frames", "3", "--no-progress",
+                 "--out", str(tmp_path / "sim")]) == 0  # fmt: skip
+    capsys.readouterr()
+    sim = json.loads((tmp_path / "sim" / "mission.json").read_text())
+    assert key_paths(a, 1) == key_paths(sim, 1)
+    # no truth: nothing scored, nothing invented
+    assert b["truth"] is None and b["rig"]["realism"] == "hardware"
+    assert b["evaluation"]["truth"] is None and set(b["evaluation"]) == {"truth", "message"}
+    assert "no truth" in unscored.stdout
+    assert key_paths(b, 0) == key_paths(sim, 0)
 
 
 def _cli(capsys, *argv) -> tuple[int, str]:
