@@ -204,7 +204,7 @@ def test_mission_flags_act_on_the_hardware_rig(tmp_path, capsys):
     """Through the emulated devices: --search synchronous searches with synchronous eyes,
     --fail-eye left@0 blackens the left camera's frames (the left eye fails and takes no
     part after), the same mission.json keys as the simulator's; without --truth the
-    mission is not scored, and the document says so."""
+    mission is not scored, and the document says so; --record records the rig."""
     from cli.main import main
 
     (scored, a), (unscored, b) = _emulated_missions(
@@ -212,7 +212,7 @@ def test_mission_flags_act_on_the_hardware_rig(tmp_path, capsys):
         [
             ["--truth", str(tmp_path / "emu"), "--search", "synchronous", "--fail-eye",
              "left@0", "--frames", "5", "--search-budget-s", "30"],
-            ["--frames", "1", "--search-budget-s", "2", "--shift-budget-m", "0"],
+            ["--frames", "1", "--search-budget-s", "2", "--shift-budget-m", "0", "--record"],
         ],
     )  # fmt: skip
     for doc in (a, b):
@@ -241,6 +241,14 @@ def test_mission_flags_act_on_the_hardware_rig(tmp_path, capsys):
     assert b["evaluation"]["truth"] is None and set(b["evaluation"]) == {"truth", "message"}
     assert "no truth" in unscored.stdout
     assert key_paths(b, 0) == key_paths(sim, 0)
+    # --record records the hardware rig too: every capture the mission took, replayable
+    from synth.replay import ReplayRig
+
+    rec = tmp_path / "mission1" / "frames"
+    index = json.loads((rec / "recording.json").read_text())
+    assert index["rig_config"] == str((tmp_path / "emu" / "rig.toml").resolve())
+    captured = sum(s["images"] for s in b["mission"]["searches"])
+    assert captured > 0 and len(ReplayRig(rec)) >= captured / 2
 
 
 def _cli(capsys, *argv) -> tuple[int, str]:
