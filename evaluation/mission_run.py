@@ -42,6 +42,10 @@ SCHEMA = "chameleon.mission/2"
 PAPER_TIMELINE_S = {"search_end": 15.0, "align_end": 23.0, "zoom_end": 40.0}
 #: outcome of a mission stopped by Ctrl-C or a kill
 INTERRUPTED = "interrupted"
+#: the evaluation's message on a rig without truth
+NO_TRUTH = (
+    "no truth source: a real rig's mission is not scored (an emulated rig's truth: --truth DIR)"
+)
 
 
 def _no_truth(key):
@@ -68,6 +72,22 @@ def plan_check(mrig: MissionRig, cfg: MissionConfig) -> None:
     Mission(rig_view(mrig.rig), cfg)
 
 
+def _wrap(mrig: MissionRig, fail_eye, record_dir: Path | None):
+    """(mission-clock rig, Recorder or None, FrameKeeper): the wrappers, inside out."""
+    base = mrig.rig
+    origin_s = base.now_s()
+    # a simulated clock starting at 0 needs no shift
+    rig = base if origin_s == 0.0 else MissionClock(base, origin_s)
+    wrapped = rig if fail_eye is None else BlackEye(rig, *fail_eye)
+    recorder = None
+    if record_dir is not None:
+        from synth.replay import Recorder
+
+        recorder = Recorder(wrapped, record_dir, header=mrig.record_header, truth=mrig.record_truth)
+        wrapped = recorder
+    return rig, recorder, FrameKeeper(wrapped)
+
+
 def run_mission(
     mrig: MissionRig,
     cfg: MissionConfig,
@@ -88,24 +108,11 @@ def run_mission(
     base = mrig.rig
     try:
         plan_check(mrig, cfg)
+        rig, recorder, keeper = _wrap(mrig, fail_eye, out / "frames" if record else None)
+        mission = Mission(rig_view(keeper), cfg)
     except BaseException:
         base.close()
         raise
-    origin_s = base.now_s()
-    # a simulated clock starting at 0 needs no shift
-    rig = base if origin_s == 0.0 else MissionClock(base, origin_s)
-    wrapped = rig if fail_eye is None else BlackEye(rig, *fail_eye)
-    recorder = None
-    if record:
-        from synth.replay import Recorder
-
-        recorder = Recorder(
-            wrapped, out / "frames", header=mrig.record_header, truth=mrig.record_truth
-        )
-        wrapped = recorder
-    keeper = FrameKeeper(wrapped)
-    view = rig_view(keeper)
-    mission = Mission(view, cfg)
     keeper.follow(mission.log)
 
     def status() -> str:
@@ -143,24 +150,7 @@ def run_mission(
             drop_unindexed(out / "frames")
     keeper.settle()
     wall_s = time.perf_counter() - t_wall
-    truth, truth_note = None, None
-    try:
-        truth = mrig.truth_after(base)
-    except KeyError as exc:
-        truth_note = f"the truth could not be matched: {exc.args[0] if exc.args else exc}"
-    truths = FrameTruths(truth.by_seq if truth is not None else _no_truth, log)
-    if truth is None:
-        evaluation: dict[str, Any] = {
-            "truth": None,
-            "message": truth_note
-            or "no truth source: a real rig's mission is not scored (the emulated rig's "
-            "truth: --truth DIR)",
-        }
-    else:
-        evaluation = {
-            "truth": truth.info["source"],
-            **evaluate_mission(log, truths, mrig.has_target),
-        }
+    truth, truths, evaluation = _evaluate(mrig, log)
     ages = [a for *_, a in base.frames]
     doc: dict[str, Any] = {
         "schema": SCHEMA,
@@ -175,7 +165,7 @@ def run_mission(
             "resolution": base.resolution,
             "spec": base.spec.name,
             **mrig.describe,
-            "clock_origin_s": origin_s,
+            "clock_origin_s": getattr(rig, "origin_s", 0.0),
             "frames": {s: base.counts().get(s, 0) for s in ("left", "right")},
             "joints_age_s": stats(ages),
             "health_ok": health,
@@ -195,6 +185,21 @@ def run_mission(
         out / "report.html", mission_report(doc, log, truths if truth else None, keeper)
     )
     return doc
+
+
+def _evaluate(mrig: MissionRig, log):
+    """(Truth or None, FrameTruths, the document's evaluation): scored against the rig's
+    truth, or, without one, a record that says why nothing is scored."""
+    truth, note = None, None
+    try:
+        truth = mrig.truth_after(mrig.rig)
+    except KeyError as exc:
+        note = f"the truth could not be matched: {exc.args[0] if exc.args else exc}"
+    truths = FrameTruths(truth.by_seq if truth is not None else _no_truth, log)
+    if truth is None:
+        return None, truths, {"truth": None, "message": note or NO_TRUTH}
+    evaluation = {"truth": truth.info["source"], **evaluate_mission(log, truths, mrig.has_target)}
+    return truth, truths, evaluation
 
 
 def exit_code(doc: dict[str, Any]) -> int:
