@@ -45,10 +45,10 @@ def test_turn_ends_at_the_goal_on_a_base_20_percent_slow(realism):
     # open loop (40 deg at 60 deg/s for 0.667 s) this base would turn 32 deg; closed on the
     # pose estimate it stops within the 0.05 deg turn tolerance (measured 0.007 ideal)
     assert est_deg == pytest.approx(-40.0, abs=0.06)
-    # truth: ideal odometry is exact; the realistic flat floor's 3 % yaw slip, unseen by
-    # odometry, leaves 1.2 deg (what the look with the eyes corrects in ALIGN)
-    slip = 0.0 if realism == "ideal" else 0.03 * 40.0
-    assert _true_yaw_deg(sim) == pytest.approx(-40.0 + slip, abs=0.1)
+    # truth: ideal odometry is exact; on the realistic rig the heading comes from the gyro,
+    # which sees the flat floor's 3 % yaw slip (1.2 deg) the wheels would miss, and errs by
+    # its bias (at most 0.1 deg/s over the ~1 s turn) and noise: measured -40.05 deg
+    assert _true_yaw_deg(sim) == pytest.approx(-40.0, abs=0.15)
     sim.close()
 
 
