@@ -189,23 +189,24 @@ def run(args: argparse.Namespace) -> int:
         check_in_world(xyz[:2], "--target-xyz")
     t_wall = time.perf_counter()
     spec, compiled, has_target = load_mission_inputs(args)
+    if xyz is not None and not has_target:
+        raise CliError(f"--target-xyz: scene {args.scene} has no [target] to place")
     if xyz is not None:
         check_above_ground(compiled, xyz, "--target-xyz")
     sim = make_sim_rig(args, spec, compiled)
-    start = np.asarray(sim.scene.target.position_world_m if xyz is None else xyz, float)
     h = math.radians(args.target_heading_deg)
     vel = args.target_speed_m_s * np.array([math.cos(h), math.sin(h)])
 
     def trajectory(t_s: float) -> tuple[float, float, float]:
-        if not has_target:  # buried deep under the ground: in no view
-            return (0.0, 0.0, -50.0)
         if path_xy is not None:
             x, y = path_xy(t_s)
         else:
             x, y = start[:2] + vel * t_s
         return target_rest_position(sim.scene, float(x), float(y))
 
-    sim.set_target_trajectory(trajectory)
+    if has_target:  # a scene without a target has none to move
+        start = np.asarray(sim.scene.target.position_world_m if xyz is None else xyz, float)
+        sim.set_target_trajectory(trajectory)
     cfg = MissionConfig(
         search_mode=args.search,
         roi_rad=(math.radians(roi[0]), math.radians(roi[1])),

@@ -215,9 +215,11 @@ def check_above_ground(compiled, xyz: tuple[float, float, float], flag: str) -> 
         )
 
 
-def load_sim_inputs(args: argparse.Namespace):
+def load_sim_inputs(args: argparse.Namespace, allow_no_target: bool = False):
     """(RigSpec, CompiledScene) from the shared options; CliError names what is wrong.
-    Also checks `args.out` (when there is one) before anything is rendered."""
+    Also checks `args.out` (when there is one) before anything is rendered. A scene
+    without a [target] table is refused unless `allow_no_target` (a command that can run
+    on one, such as the mission)."""
     if getattr(args, "out", None) is not None:
         check_out_dir(args.out)
     from hw.spec import RigSpec, SpecError
@@ -231,7 +233,13 @@ def load_sim_inputs(args: argparse.Namespace):
                 "the simulator renders no lens distortion; set [sensor] distortion to "
                 "[0, 0, 0, 0, 0] in the rig file for simulation"
             )
-        compiled = compile_scene(load_scene(args.scene), args.seed)
+        scene = load_scene(args.scene)
+        if scene.target is None and not allow_no_target:
+            raise SceneError(
+                f"{scene.source}: target is missing: this command needs a scene with a "
+                "[target] table (`chameleon mission` runs on a scene without one)"
+            )
+        compiled = compile_scene(scene, args.seed)
     except (SpecError, SceneError) as exc:
         raise CliError(str(exc)) from None
     if hasattr(args, "realism"):

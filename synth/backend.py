@@ -14,11 +14,12 @@ from synth.compiled import CompiledScene
 @dataclass(frozen=True)
 class RenderView:
     """One camera view: optical-frame pose in the world (OpenCV axes), intrinsics, the
-    target's pose this frame, and which extra outputs to make."""
+    target's pose this frame (None in a scene without a target, whose mask is empty), and
+    which extra outputs to make."""
 
     T_world_cam: np.ndarray
     intrinsics: Intrinsics
-    T_world_target: np.ndarray
+    T_world_target: np.ndarray | None
     want_depth: bool = False
     want_mask: bool = False
     want_instances: bool = False

@@ -146,10 +146,22 @@ def camera_shift(intr: Intrinsics) -> tuple[float, float]:
 
 def focus_distance_m(view: RenderView, min_focus_m: float) -> float:
     """Focus on the target's plane (distance along the optical axis), no nearer than the
-    lens's minimum focus distance: a nearer target blurs."""
+    lens's minimum focus distance: a nearer target blurs. In a scene without a target
+    (`view.T_world_target` None) the lens focuses where its optical axis meets the ground
+    plane z = 0 (m, world), or at `FAR_FOCUS_M` when the axis does not descend to it."""
+    if view.T_world_target is None:
+        axis, origin = view.T_world_cam[:3, 2], view.T_world_cam[:3, 3]
+        z = FAR_FOCUS_M
+        if axis[2] < 0 and origin[2] > 0:
+            z = min(float(origin[2] / -axis[2]), FAR_FOCUS_M)
+        return max(z, float(min_focus_m))
     T_cam_world = np.linalg.inv(view.T_world_cam)
     z = float((T_cam_world @ view.T_world_target[:, 3])[2])
     return max(z, float(min_focus_m))
+
+
+#: the focus distance (m) of a view with no target whose optical axis misses the ground
+FAR_FOCUS_M = 1000.0
 
 
 class BlenderBackend(Backend):
@@ -240,7 +252,7 @@ class BlenderBackend(Backend):
             self.objects.append(obj)
             if part.object_index == INDEX_TARGET:
                 self.target_obj = obj
-        if self.target_obj is None:
+        if self.target_obj is None and self.scene.has_target:
             raise BlenderError(
                 f"scene {self.scene.name!r} has no target part (object_index {INDEX_TARGET})"
             )
@@ -387,7 +399,12 @@ class BlenderBackend(Backend):
                 "session); make a new backend"
             )
         self._set_camera(view)
-        self.target_obj.matrix_world = mathutils.Matrix(np.asarray(view.T_world_target))
+        if self.target_obj is not None:  # a scene without a target draws none
+            if view.T_world_target is None:
+                raise ValueError("T_world_target is None but the scene has a target")
+            self.target_obj.matrix_world = mathutils.Matrix(np.asarray(view.T_world_target))
+        elif view.T_world_target is not None:
+            raise ValueError(f"scene {self.scene.name!r} has no target to place")
         if os.path.exists(self._exr_path):
             os.remove(self._exr_path)
         with _quiet_stdout(self.quiet):

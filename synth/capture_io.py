@@ -2,10 +2,12 @@
 
 One capture is one exposure of both cameras. Files (see the README's "capture.json"):
 ``left.png``/``right.png`` (8-bit RGB), ``left_mask.png``/``right_mask.png`` (the target's
-pixels, 255), ``left_depth.png``/``right_depth.png`` (16-bit millimetres along the optical
-axis; 0 = no surface, 65535 = 65.535 m or farther) and ``capture.json``. Files are written
-to a temporary name and moved into place, so a crash never leaves a half-written file, and
-a capture directory either gets every file or none.
+pixels, 255; none set in a scene without a target, whose capture.json has ``"target": null``
+and per camera a target entry with ``"present": false``), ``left_depth.png``/
+``right_depth.png`` (16-bit millimetres along the optical axis; 0 = no surface, 65535 =
+65.535 m or farther) and ``capture.json``. Files are written to a temporary name and moved
+into place, so a crash never leaves a half-written file, and a capture directory either
+gets every file or none.
 """
 
 from __future__ import annotations
@@ -44,6 +46,18 @@ class Capture:
 
 
 def _truth_json(t: TargetTruth) -> dict[str, Any]:
+    """A camera's `target` entry; in a scene without a target `present` is false and the
+    bearing, range, centre and box are null (there is no target to place)."""
+    if not t.present:
+        return {
+            "present": False,
+            "visible": False,
+            "visible_fraction": 0.0,
+            "center_px": None,
+            "bbox_px": None,
+            "bearing_deg": None,
+            "range_m": None,
+        }
     return {
         "visible": t.visible,
         "visible_fraction": t.visible_fraction,
@@ -58,6 +72,8 @@ def _truth_json(t: TargetTruth) -> dict[str, Any]:
 
 
 def _truth_from_json(d: dict[str, Any]) -> TargetTruth:
+    if not d.get("present", True):
+        return TargetTruth.absent()
     return TargetTruth(
         visible=bool(d["visible"]),
         center_px=tuple(d["center_px"]) if d["center_px"] is not None else None,
@@ -112,11 +128,15 @@ def capture_json(
     doc["joints"] = (
         truth.joints if truth is not None and truth.joints is not None else first.joints
     ).to_json()
-    if truth is not None:
-        doc["target"] = {
-            "position_world_m": list(truth.target_position_world_m),
-            **header.get("target_info", {}),
-        }
+    if truth is not None:  # null: the scene has no target
+        doc["target"] = (
+            None
+            if truth.target_position_world_m is None
+            else {
+                "position_world_m": list(truth.target_position_world_m),
+                **header.get("target_info", {}),
+            }
+        )
     doc.pop("target_info", None)
     cams = {}
     for side, f in frames.items():
@@ -401,9 +421,9 @@ def read_capture(cap_dir: str | Path, with_truth: bool = True) -> Capture:
                     T_world_robot=_matrix(doc["robot"]["T_world_robot"], 4, "robot.T_world_robot"),
                     T_world_cam=_matrix(c["T_world_cam"], 4, f"{key}.T_world_cam"),
                     target=_truth_from_json(c["target"]),
-                    target_position_world_m=tuple(
-                        float(v) for v in doc["target"]["position_world_m"]
-                    ),
+                    target_position_world_m=None
+                    if doc["target"] is None
+                    else tuple(float(v) for v in doc["target"]["position_world_m"]),
                     mask=mask,
                     depth_m=depth,
                     joints=joints_true,

@@ -3,7 +3,8 @@
 A scene file (``scenes/*.toml``) compiles, for a seed, into triangle meshes with per-vertex
 albedo, one sun and a sky, and a terrain that can be queried for height. Geometry is in the
 world frame (REP-103: x forward, y left, z up; metres). The target is a separate part with
-its own pose so that it can move between frames without recompiling anything.
+its own pose so that it can move between frames without recompiling anything; a scene
+without a target has no such part (`CompiledScene.target` None).
 
 Colours are *linear* RGB albedo in [0, 1]; backends return linear radiance and the sensor
 model (``synth.sensor``) turns it into 8-bit sRGB-encoded pixels.
@@ -112,12 +113,13 @@ class TargetInfo:
 
 @dataclass
 class CompiledScene:
-    """Everything a backend needs. `parts[target_part]` is the target mesh."""
+    """Everything a backend needs. `target_part` is the target mesh; `target` is None (and
+    no part has INDEX_TARGET) for a scene without a target."""
 
     name: str
     seed: int
     parts: list[MeshPart]
-    target: TargetInfo
+    target: TargetInfo | None
     sun: Sun
     sky: Sky
     terrain: Heightfield
@@ -127,11 +129,23 @@ class CompiledScene:
     occluder_spheres: list[tuple[np.ndarray, float]] = field(default_factory=list)
 
     @property
+    def has_target(self) -> bool:
+        """Whether the scene has a target (a scene file without [target] has none)."""
+        return self.target is not None
+
+    @property
     def target_part(self) -> MeshPart:
-        return next(p for p in self.parts if p.object_index == INDEX_TARGET)
+        """The target's mesh; a ValueError for a scene without a target."""
+        part = next((p for p in self.parts if p.object_index == INDEX_TARGET), None)
+        if part is None:
+            raise ValueError(f"scene {self.name!r} has no target")
+        return part
 
     def with_target_at(self, position_world_m: tuple[float, float, float]) -> CompiledScene:
-        """A shallow copy with the target moved (the target part's pose changes only)."""
+        """A shallow copy with the target moved (the target part's pose changes only); a
+        ValueError for a scene without a target."""
+        if self.target is None:
+            raise ValueError(f"scene {self.name!r} has no target to move")
         pos = tuple(float(v) for v in position_world_m)
         parts = []
         for p in self.parts:

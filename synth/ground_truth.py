@@ -24,16 +24,25 @@ class TargetTruth:
     centre is behind the camera), `bbox_px`
     (x0, y0, x1, y1) bounds its visible pixels (inclusive), `bearing_rad` (azimuth right +,
     elevation up +) is from the camera's optical centre in the robot's axes, `range_m` from
-    the optical centre to the target centre.
+    the optical centre to the target centre. In a scene without a target (`present`
+    False, see `absent()`) nothing is visible and the bearing and range are None: there is
+    no position to give.
     """
 
     visible: bool
     center_px: tuple[float, float] | None
     bbox_px: tuple[int, int, int, int] | None
-    azimuth_rad: float
-    elevation_rad: float
-    range_m: float
+    azimuth_rad: float | None
+    elevation_rad: float | None
+    range_m: float | None
     visible_fraction: float = 1.0
+    #: False in a scene without a target
+    present: bool = True
+
+    @classmethod
+    def absent(cls) -> TargetTruth:
+        """The truth of any view of a scene that has no target."""
+        return cls(False, None, None, None, None, None, 0.0, present=False)
 
 
 @dataclass(frozen=True)
@@ -42,7 +51,8 @@ class FrameTruth:
 
     `T_world_robot` is the true pose (vibration included), `T_world_cam` the true camera
     pose, `joints` the true joint state and `intrinsics` the true camera model the renderer
-    used; `target` the target in this image, `target_position_world_m` its true centre (m).
+    used; `target` the target in this image, `target_position_world_m` its true centre (m;
+    None in a scene without a target, whose `target` is `TargetTruth.absent()`).
     `mask`, `depth_m` and `instance_ids` (HxW uint16: the `MeshPart.object_index` of the
     surface each output pixel sees, 0 for the sky; see synth.backend.RenderOutput) only
     when asked for (TruthRequest); all three on the output frame's pixel grid, through the
@@ -52,7 +62,7 @@ class FrameTruth:
     T_world_robot: np.ndarray
     T_world_cam: np.ndarray
     target: TargetTruth
-    target_position_world_m: tuple[float, float, float]
+    target_position_world_m: tuple[float, float, float] | None
     mask: np.ndarray | None = None
     depth_m: np.ndarray | None = None
     joints: JointState | None = None

@@ -347,7 +347,7 @@ class PyrenderBackend(Backend):
             raise ValueError(f"parts {too_big} have object_index outside 0..{_MAX_ID}")
         self._color_format = _COLOR_FORMATS[color_bits]
         self._sun_dir = unit_sun(scene.sun)
-        target = scene.target_part
+        target = scene.target_part if scene.has_target else None
         static = [p for p in scene.parts if p.static and p is not target]
         world = [_world_geometry(p) for p in static]  # (vertices, normals) of each, world
         casters = CasterShadows.from_meshes(
@@ -409,7 +409,8 @@ class PyrenderBackend(Backend):
         self._target_R: np.ndarray | None = None
         self._target_pos: np.ndarray | None = None
         self._target_level = -1
-        self._build_target(target.T_world_part[:3, :3])
+        if target is not None:  # a scene without a target draws none
+            self._build_target(target.T_world_part[:3, :3])
 
         self._camera = _CvIntrinsicsCamera(
             fx=1.0, fy=1.0, cx=0.0, cy=0.0, znear=znear_m, zfar=zfar_m
@@ -468,7 +469,13 @@ class PyrenderBackend(Backend):
         frac = float(np.mean(self._occlusion.visible(np.array(pts))))
         return int(round(frac * (TARGET_SHADOW_LEVELS - 1)))
 
-    def _place_target(self, T_world_target: np.ndarray) -> None:
+    def _place_target(self, T_world_target: np.ndarray | None) -> None:
+        if self._target is None:
+            if T_world_target is not None:
+                raise ValueError(f"scene {self.scene.name!r} has no target to place")
+            return
+        if T_world_target is None:
+            raise ValueError("T_world_target is None but the scene has a target")
         T = np.asarray(T_world_target, float)
         if T.shape != (4, 4):
             raise ValueError(f"T_world_target must be 4x4, got shape {T.shape}")

@@ -3,7 +3,10 @@
 `load_scene("sand")` reads a built-in scene, `load_scene(path)` any file of the same
 schema; `compile_scene(scene, seed)` turns it into a `CompiledScene` that both renderers
 draw. The same (scene, seed) always compiles to the same geometry. World frame REP-103
-(x forward, y left, z up), metres; colours linear RGB albedo.
+(x forward, y left, z up), metres; colours linear RGB albedo. A scene file without a
+`[target]` table is a scene with no target (`SceneDef.target` and `CompiledScene.target`
+None): it compiles, renders and has truth like any other, the truth saying the target is
+absent.
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ class SceneDef:
     description: str
     ground: str
     terrain: TerrainDef
-    target: ObjectDef
+    #: the red target, None for a scene without one (a scene file with no [target] table)
+    target: ObjectDef | None
     objects: tuple[ObjectDef, ...]
     rocks: RocksDef
     light: LightDef
@@ -247,7 +251,7 @@ def _parse(data: dict, file: str) -> SceneDef:
         raise tt.err("cell_m", "gives more than a million terrain cells; use a larger cell")
     tt.done()
 
-    target = _object(top.table("target"), "target")
+    target = _object(top.table("target"), "target") if "target" in data else None
     objs_raw = top.get("objects", [])
     if not isinstance(objs_raw, list):
         raise top.err("objects", "must be an array of tables ([[objects]])")
@@ -647,11 +651,15 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
     parts = [_terrain_mesh(hf, scene.terrain, seed), _skirt_mesh(hf, scene.terrain)]
     # (name, vertices, faces, face normals or None, albedo, material, index, pos, static)
     meshes = []
-    tpos, *object_pos = _ground_positions(hf, [scene.target, *scene.objects])
-    tv, tf, tfn = _shape_arrays(scene.target.shape, scene.target.size_m)
-    meshes.append(("target", tv, tf, tfn, scene.target.albedo, "target", INDEX_TARGET, tpos, False))
+    tgt = scene.target
+    placed = _ground_positions(hf, ([] if tgt is None else [tgt]) + list(scene.objects))
+    tpos, object_pos = (None, placed) if tgt is None else (placed[0], placed[1:])
+    keep = [np.zeros(3)]
+    if tgt is not None:
+        tv, tf, tfn = _shape_arrays(tgt.shape, tgt.size_m)
+        meshes.append(("target", tv, tf, tfn, tgt.albedo, "target", INDEX_TARGET, tpos, False))
+        keep.append(np.asarray(tpos))
     spheres = []
-    keep = [np.zeros(3), np.asarray(tpos)]
     for i, (o, pos) in enumerate(zip(scene.objects, object_pos, strict=True)):
         ov, of, ofn = _shape_arrays(o.shape, o.size_m)
         meshes.append(
@@ -674,7 +682,7 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
         name=scene.name,
         seed=seed,
         parts=parts,
-        target=TargetInfo(scene.target.shape, scene.target.size_m, tpos, scene.target.albedo),
+        target=None if tgt is None else TargetInfo(tgt.shape, tgt.size_m, tpos, tgt.albedo),
         sun=Sun(sun_dir, L.sun_irradiance),
         sky=Sky(L.ambient, L.sky),
         terrain=hf,
@@ -684,6 +692,9 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
 
 
 def target_rest_position(compiled: CompiledScene, x: float, y: float) -> tuple[float, float, float]:
-    """Centre of the scene's target resting on the terrain at (x, y)."""
+    """Centre of the scene's target resting on the terrain at (x, y); a SceneError for a
+    scene without a target."""
     t = compiled.target
+    if t is None:
+        raise SceneError(f"scene {compiled.name!r} has no target to place")
     return (x, y, float(compiled.terrain.height_at(x, y)) + _half_height(t.shape, t.size_m))

@@ -80,7 +80,7 @@ class _Exposure:
     joints: JointState
     T_world_robot: np.ndarray
     T_world_robot_est: np.ndarray
-    target_world_m: np.ndarray
+    target_world_m: np.ndarray | None  # None: the scene has no target
     illumination: float
 
 
@@ -185,7 +185,12 @@ class SimRig(Rig):
         self._owns_backend = renderer is None
         self._clock_s = 0.0
         self._target_fn: Callable[[float], tuple[float, float, float]] | None = None
-        self._target_pos = np.asarray(self.scene.target.position_world_m, float)
+        #: the target's fixed centre (m, world); None for a scene without a target
+        self._target_pos = (
+            None
+            if self.scene.target is None
+            else np.asarray(self.scene.target.position_world_m, float)
+        )
         self._illumination = 1.0
         #: exposure time (s) and start offset (s) of each camera's exposure ticks
         ex = self._rt.exposure
@@ -345,7 +350,8 @@ class SimRig(Rig):
 
     def set_target(self, position_world_m: tuple[float, float, float]) -> None:
         """Put the target's centre at a fixed world position (m) from now on (exposures whose
-        middle has passed keep what they saw)."""
+        middle has passed keep what they saw); a ValueError in a scene without a target."""
+        self._need_target()
         p = np.asarray(position_world_m, float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"target position must be 3 finite numbers, got {position_world_m}")
@@ -360,11 +366,21 @@ class SimRig(Rig):
         self._illumination = float(scale)
 
     def set_target_trajectory(self, fn: Callable[[float], tuple[float, float, float]]) -> None:
-        """Move the target along `fn(t_s) -> (x, y, z)` world metres (rig time)."""
+        """Move the target along `fn(t_s) -> (x, y, z)` world metres (rig time); a
+        ValueError in a scene without a target."""
+        self._need_target()
         self._target_fn = fn
 
-    def target_position(self, t_s: float | None = None) -> np.ndarray:
+    def _need_target(self) -> None:
+        if self.scene.target is None:
+            raise ValueError(f"scene {self.scene.name!r} has no target to place or move")
+
+    def target_position(self, t_s: float | None = None) -> np.ndarray | None:
+        """The target's true centre (m, world) at rig time `t_s` (default now); None in a
+        scene without a target."""
         t = self._clock_s if t_s is None else t_s
+        if self._target_pos is None and self._target_fn is None:
+            return None
         if self._target_fn is not None:
             return np.asarray(self._target_fn(t), float)
         return self._target_pos
@@ -479,7 +495,7 @@ class SimRig(Rig):
             joints=self.joints.positions(mid),
             T_world_robot=self.body.pose_true(mid),
             T_world_robot_est=self.body.pose_estimate(),
-            target_world_m=np.array(self.target_position(mid), float),
+            target_world_m=None if (p := self.target_position(mid)) is None else np.array(p, float),
             illumination=self._illumination,
         )
         keep = sorted(self._exposures[side])[-4:]
@@ -543,7 +559,7 @@ class SimRig(Rig):
             RenderView(
                 T_world_cam,
                 intr_true,
-                make_T(t=exp.target_world_m),
+                None if exp.target_world_m is None else make_T(t=exp.target_world_m),
                 want.depth,
                 want.mask,
                 want.instances,
@@ -566,20 +582,10 @@ class SimRig(Rig):
                 FrameTruth(
                     T_world_robot=exp.T_world_robot,
                     T_world_cam=T_world_cam,
-                    target=_distorted_centre(
-                        target_truth(
-                            self.scene,
-                            exp.target_world_m,
-                            exp.T_world_robot,
-                            T_world_cam,
-                            intr_true,
-                            out.mask,
-                        ),
-                        exp.target_world_m,
-                        T_world_cam,
-                        intr_true,
-                    ),
-                    target_position_world_m=tuple(float(v) for v in exp.target_world_m),
+                    target=self._target_truth(exp, T_world_cam, intr_true, out.mask),
+                    target_position_world_m=None
+                    if exp.target_world_m is None
+                    else tuple(float(v) for v in exp.target_world_m),
                     mask=out.mask if want.mask else None,
                     depth_m=out.depth_m if want.depth else None,
                     joints=joints_true,
@@ -601,6 +607,13 @@ class SimRig(Rig):
             T_robot_cam=self.kinematics.T_robot_cam(joints, side),
             T_world_robot=exp.T_world_robot_est,
         )
+
+    def _target_truth(self, exp: _Exposure, T_world_cam, intr_true: Intrinsics, mask):
+        """The target in this view (`TargetTruth.absent()` in a scene without one)."""
+        truth = target_truth(
+            self.scene, exp.target_world_m, exp.T_world_robot, T_world_cam, intr_true, mask
+        )
+        return _distorted_centre(truth, exp.target_world_m, T_world_cam, intr_true)
 
 
 def _check_command(spec: RigSpec, targets: dict, speeds: dict | None) -> None:

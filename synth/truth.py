@@ -22,8 +22,9 @@ plane), and its pixel-centre count is taken row by row. The numerator:
   the in-image share of the silhouette is the fraction.
 
 `visible` is True when at least one pixel sees the target (mask) or one ray does (cheap);
-the bbox bounds those pixels. Units: metres, world frame, OpenCV pixels (centre of the
-top-left pixel at (0, 0)).
+the bbox bounds those pixels. A scene without a target has truth too: the target is
+absent (`TargetTruth.absent()`: not visible, no centre, bearing or range). Units: metres,
+world frame, OpenCV pixels (centre of the top-left pixel at (0, 0)).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ _GROUND_MATERIALS = ("ground",)
 
 def target_truth(
     scene: CompiledScene,
-    target_world: np.ndarray,
+    target_world: np.ndarray | None,
     T_world_robot: np.ndarray,
     T_world_cam: np.ndarray,
     intr: Intrinsics,
@@ -64,8 +65,16 @@ def target_truth(
     """Truth of the target (centre `target_world`, m) seen by a camera at `T_world_cam`.
 
     With `mask` (HxW bool, the rendered target pixels) visibility, bbox and the fraction's
-    numerator come from it; without, from rays (see the module docstring).
+    numerator come from it; without, from rays (see the module docstring). A scene
+    without a target (`target_world` None) gives `TargetTruth.absent()`.
     """
+    if target_world is None or not scene.has_target:
+        if target_world is not None or scene.has_target:
+            raise ValueError(
+                f"scene {scene.name!r} {'has' if scene.has_target else 'has no'} target but "
+                f"the target position is {'None' if target_world is None else 'given'}"
+            )
+        return TargetTruth.absent()
     target_world = np.asarray(target_world, float)
     T_cam_world = invert_T(T_world_cam)
     c_cam = apply_T(T_cam_world, target_world[None])[0]
@@ -432,7 +441,7 @@ def _occluders(scene: CompiledScene) -> list[_Occluder]:
     """World triangles of every static non-ground, non-target part (cached per scene)."""
     if _OCCLUDER_CACHE[0] is scene:
         return _OCCLUDER_CACHE[1]
-    target = scene.target_part
+    target = scene.target_part if scene.has_target else None
     out = []
     for p in scene.parts:
         if p is target or p.material in _GROUND_MATERIALS:

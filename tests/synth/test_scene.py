@@ -181,3 +181,37 @@ def test_too_close_decides_as_norm_does():
         assert _too_close(p, c.reshape(-1, 2), np.nextafter(limit, 10)) == any(
             np.linalg.norm(p - ci) < np.nextafter(limit, 10) for ci in c
         )
+
+
+def _without_target(tmp_path, name: str = "flat"):
+    """The built-in scene's file with its [target] table cut out, in `tmp_path`."""
+    text = open(load_scene(name).source).read()
+    start = text.index("[target]")
+    end = text.index("[[objects]]", start)
+    f = tmp_path / f"{name}_no_target.toml"
+    f.write_text(text[:start] + text[end:])
+    return f
+
+
+def test_a_scene_file_without_a_target_is_a_scene_with_none(tmp_path, flat_scene):
+    from synth.scene import target_rest_position
+
+    scene = load_scene(_without_target(tmp_path))
+    assert scene.target is None and len(scene.objects) == 3
+    compiled = compile_scene(scene, seed=0)
+    assert compiled.target is None and not compiled.has_target and flat_scene.has_target
+    assert INDEX_TARGET not in {p.object_index for p in compiled.parts}
+    assert "target" not in {p.material for p in compiled.parts}
+    # the same terrain and objects as the scene with its target (the seed draws them)
+    np.testing.assert_array_equal(compiled.terrain.heights, flat_scene.terrain.heights)
+    for name in ("object0", "object1", "object2"):
+        a = next(p for p in compiled.parts if p.name == name)
+        b = next(p for p in flat_scene.parts if p.name == name)
+        np.testing.assert_array_equal(a.T_world_part, b.T_world_part)
+        np.testing.assert_array_equal(a.vertices, b.vertices)
+    with pytest.raises(ValueError, match="has no target"):
+        _ = compiled.target_part
+    with pytest.raises(ValueError, match="has no target"):
+        compiled.with_target_at((4.0, 0.0, 0.15))
+    with pytest.raises(SceneError, match="has no target"):
+        target_rest_position(compiled, 4.0, 0.0)

@@ -209,3 +209,103 @@ def test_project_distorted_is_opencvs_plumb_bob(dist):
     P = np.stack([rng.uniform(-0.5, 0.5, 500) * z, rng.uniform(-0.4, 0.4, 500) * z, z], 1)
     ref, _ = cv2.projectPoints(P.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), intr.K, dist)
     assert np.abs(project_distorted(P, intr) - ref.reshape(-1, 2)).max() < 1e-9
+
+
+# -- a scene without a target -----------------------------------------------------------------
+
+
+def _drop_target(scene):
+    """`scene` with its target part removed, built independently of the scene loader."""
+    from synth.compiled import INDEX_TARGET
+
+    parts = [p for p in scene.parts if p.object_index != INDEX_TARGET]
+    assert len(parts) == len(scene.parts) - 1
+    return dataclasses.replace(scene, parts=parts, target=None)
+
+
+def _view_of_target(scene, size: str = "320x240"):
+    intr = intrinsics_for(RigSpec(), 12.0, size)
+    t = np.array(target_rest_position(scene, 4.0, 0.0))
+    return _look(np.array([0.0, 0.0, 0.5]), t, 0.05, 0.02), intr, t
+
+
+def test_no_target_truth_is_absent_with_no_position(flat_scene):
+    from synth.ground_truth import TargetTruth
+
+    T, intr, _ = _view_of_target(flat_scene)
+    empty = _drop_target(flat_scene)
+    tt = target_truth(empty, None, np.eye(4), T, intr)
+    assert tt == TargetTruth.absent()
+    assert not tt.present and not tt.visible and tt.visible_fraction == 0.0
+    assert tt.center_px is tt.bbox_px is tt.azimuth_rad is tt.range_m is None
+    with pytest.raises(ValueError, match="has no target"):
+        target_truth(empty, np.zeros(3), np.eye(4), T, intr)
+    with pytest.raises(ValueError, match="has target"):
+        target_truth(flat_scene, None, np.eye(4), T, intr)
+
+
+@pytest.mark.parametrize("backend_name", ["pyrender", "blender"])
+def test_renderers_draw_a_scene_without_target_as_the_scene_less_its_target(
+    flat_scene, backend_name
+):
+    """Both backends: the view of a scene without a target is the view of the same scene
+    with it, but for the target's pixels (and, with Cycles, its shadow and bounced light),
+    and its mask is empty."""
+    small = backend_name == "blender"
+    T, intr, t = _view_of_target(flat_scene, "320x240")
+    if small:  # a few Cycles samples on a quarter-size image: seconds
+        intr = dataclasses.replace(
+            intr, width=80, height=60, fx=intr.fx / 4, fy=intr.fy / 4, cx=39.5, cy=29.5
+        )
+    opts = {"preset": "draft", "samples": 4} if small else {}
+    empty = _drop_target(flat_scene)
+    outs = []
+    for scene, Tt in ((flat_scene, make_T(t=t)), (empty, None)):
+        b = make_backend(backend_name, scene, **opts)
+        try:
+            outs.append(b.render(RenderView(T, intr, Tt, want_mask=True, want_depth=True)))
+        finally:
+            b.close()
+    full, none = outs
+    assert full.mask.sum() > (20 if small else 200)  # the target fills part of the view
+    assert not none.mask.any()
+    import cv2
+
+    near = cv2.dilate(full.mask.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    red = full.radiance[..., 0] / (full.radiance[..., 1] + 1e-6)
+    red_none = none.radiance[..., 0] / (none.radiance[..., 1] + 1e-6)
+    # where the target was, the empty scene shows no red (the floor's R/G is ~1.05)
+    assert np.median(red[full.mask]) > 5 and np.median(red_none[full.mask]) < 1.5
+    # its depth there is the floor's, behind the target's surface
+    assert (none.depth_m[full.mask] > full.depth_m[full.mask]).all()
+    if backend_name == "pyrender":  # static light baked: all else the same, bit for bit
+        np.testing.assert_array_equal(none.radiance[~near], full.radiance[~near])
+    else:  # path tracing: the same seed, away from the target all but its shadow's light
+        far = ~cv2.dilate(near.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+        diff = np.abs(none.radiance[far] - full.radiance[far]).mean()
+        assert diff < 0.02 * full.radiance[far].mean()
+
+
+def test_sim_rig_frames_of_a_scene_without_target(tmp_path):
+    from synth.ground_truth import TargetTruth, TruthRequest
+    from synth.scene import compile_scene, load_scene
+    from synth.sim_rig import SimRig
+
+    text = open(load_scene("flat").source).read()
+    start = text.index("[target]")
+    scene_file = tmp_path / "empty.toml"
+    scene_file.write_text(text[:start] + text[text.index("[[objects]]", start) :])
+    rig = SimRig(compiled=compile_scene(load_scene(scene_file), 0), sensor_noise=False)
+    try:
+        assert rig.target_position() is None
+        with pytest.raises(ValueError, match="has no target"):
+            rig.set_target((4.0, 0.0, 0.15))
+        with pytest.raises(ValueError, match="has no target"):
+            rig.set_target_trajectory(lambda t: (4.0, 0.0, 0.15))
+        frames, truths = rig.capture_truth(request=TruthRequest(mask=True, depth=True))
+    finally:
+        rig.close()
+    for side, tr in truths.items():
+        assert tr.target == TargetTruth.absent() and tr.target_position_world_m is None
+        assert not tr.mask.any() and np.isfinite(tr.depth_m).any()
+        assert frames[side].image.shape == (240, 320, 3)
