@@ -180,9 +180,11 @@ def _capture_dirs(given: list[str]) -> list[str]:
         if not rec.is_file():
             out.append(d)
             continue
+        from synth.replay import read_recording_index
+
         try:
-            names = json.loads(rec.read_text())["captures"]
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+            names = read_recording_index(d).captures
+        except (OSError, ValueError) as exc:
             raise CliError(f"{rec}: cannot read its list of captures ({exc})") from None
         out += [str(Path(d) / n) for n in names]
     return out

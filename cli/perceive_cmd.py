@@ -22,7 +22,6 @@ to the target's centre, from the model's known target size or else the ground pl
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -111,15 +110,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _read_index(path: Path) -> dict:
-    """recording.json, or a CliError naming the file."""
+    """recording.json with its captures listed (synth.replay.read_recording_index), or a
+    CliError naming the file."""
+    from synth.replay import read_recording_index
+
     try:
-        doc = json.loads(path.read_text())
-        names = doc["captures"]
-        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-            raise TypeError("captures must be a list of directory names")
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+        index = read_recording_index(path.parent)
+    except (OSError, ValueError) as exc:
         raise CliError(f"{path}: not a recording index ({type(exc).__name__}: {exc})") from None
-    return doc
+    return {**index.header, "captures": index.captures}
 
 
 def _run_recording(args: argparse.Namespace, rec_dir: Path, index: dict) -> int:

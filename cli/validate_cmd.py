@@ -203,10 +203,15 @@ def reported_frames(cap_dir: Path) -> tuple[dict, dict]:
 
 
 def _captures(d: Path) -> list[str]:
+    from synth.replay import read_recording_index
+
     rec = d / "recording.json"
     if not rec.is_file():
         raise CliError(f"{d} is not a dataset or recording: it has no recording.json")
-    return list(json.loads(rec.read_text()).get("captures", []))
+    try:
+        return read_recording_index(d).captures
+    except (OSError, ValueError) as exc:
+        raise CliError(f"{rec}: cannot read its list of captures ({exc})") from None
 
 
 def _groups(d: Path, name: str, cap: dict, default_realism: str) -> dict[str, str]:

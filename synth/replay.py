@@ -2,7 +2,16 @@
 
 A recording is a directory of captures (``000000/``, ``000001/``, ... each a capture
 directory as `chameleon render` writes, with ``capture.json``) plus ``recording.json``
-listing them. The `Recorder` writes one capture per `capture()` / `capture_pair()` call
+(schema, header) and its index of captures. The index is append-only, so a long run
+costs the same per capture however long it is: the `Recorder` writes recording.json once,
+naming ``captures.jsonl`` as its index (``"index": "captures.jsonl"``), and appends one
+line ``{"capture": "000012"}`` to it after each capture directory is complete; a line cut
+short (no newline) lists nothing. When the run ends (`Recorder.close`, or `drop_unindexed`
+which the commands call when they stop) recording.json is rewritten once with the full
+``"captures"`` list too, so a finished recording reads as before. Recordings without an
+index file (the older ones, and datasets, which write their list once) list their captures
+in recording.json's ``"captures"``. `read_recording_index` reads either. The `Recorder`
+writes one capture per `capture()` / `capture_pair()` call
 (frames fetched one by one with `frame()` are not recorded), with the simulator's truth
 where it is given a `truth` source. `ReplayRig` returns the recorded frames, bit for bit,
 as the rig reported them (seq, stamps, exposure, joint state, intrinsics, pose estimate);
@@ -20,6 +29,7 @@ import json
 import re
 import shutil
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +54,78 @@ from synth.capture_io import Capture, read_capture, write_capture
 from synth.ground_truth import FrameTruth, TruthStore
 
 RECORDING_SCHEMA = "chameleon.recording/1"
+#: the append-only index a Recorder writes beside recording.json (one JSON line a capture)
+INDEX_FILE = "captures.jsonl"
+
+
+class RecordingError(ValueError):
+    """A recording's recording.json or index is malformed; the message names the file."""
+
+
+@dataclass(frozen=True)
+class RecordingIndex:
+    """A recording's recording.json (`header`: schema, resolution, spec, scene, ...) and
+    the names of its complete captures, in order."""
+
+    header: dict[str, Any]
+    captures: list[str]
+
+
+def read_recording_index(rec_dir: str | Path) -> RecordingIndex:
+    """The index of the recording in `rec_dir`: from its append-only index file where
+    recording.json names one (lines cut short by a crash list nothing), else from
+    recording.json's "captures" list. FileNotFoundError without recording.json; a
+    RecordingError naming the file for anything malformed."""
+    d = Path(rec_dir)
+    path = d / "recording.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"{d} is not a recording: it has no recording.json")
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise RecordingError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise RecordingError(f"{path}: must hold a JSON object")
+    if doc.get("schema") != RECORDING_SCHEMA:
+        raise RecordingError(f"{path}: schema {doc.get('schema')!r}, expected {RECORDING_SCHEMA}")
+    index = doc.get("index")
+    if index is not None:
+        if not isinstance(index, str) or Path(index).name != index:
+            raise RecordingError(f"{path}: index must name a file beside it, got {index!r}")
+        names = _read_index_lines(d / index)
+    else:
+        names = doc.get("captures")
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise RecordingError(
+                f"{path}: captures must be a list of capture directory names (or name an "
+                f"index file), got {str(names)[:60]}"
+            )
+    header = {k: v for k, v in doc.items() if k not in ("captures", "index")}
+    return RecordingIndex(header, list(names))
+
+
+def _read_index_lines(path: Path) -> list[str]:
+    """The capture names of an append-only index: one {"capture": NAME} object a line;
+    a last line without its newline (a write cut short) is not counted."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return []  # recording.json written, no capture yet
+    except OSError as exc:
+        raise RecordingError(f"cannot read {path} ({exc.strerror})") from None
+    names = []
+    lines = data.split(b"\n")
+    for i, line in enumerate(lines[:-1]):  # the part after the last newline is cut short
+        try:
+            name = json.loads(line)["capture"]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise RecordingError(
+                f'{path}: line {i + 1} is not {{"capture": NAME}} ({exc})'
+            ) from None
+        if not isinstance(name, str):
+            raise RecordingError(f"{path}: line {i + 1}: capture must be a name, got {name!r}")
+        names.append(name)
+    return names
 
 
 class ReplayFinished(FrameTimeout, EOFError):
@@ -64,13 +146,18 @@ class Recorder(RigWrapper):
         super().__init__(rig)
         self.out = Path(out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
-        if (self.out / "recording.json").exists():
+        if (self.out / "recording.json").exists() or (self.out / INDEX_FILE).exists():
             raise FileExistsError(
                 f"{self.out} already holds a recording; choose an empty directory"
             )
         self.header = {"resolution": rig.resolution, "spec": rig.spec.name, **(header or {})}
-        self.captures: list[str] = []
+        #: captures written so far (the index file lists them)
+        self.count = 0
         self._truth = truth
+        doc = {"schema": RECORDING_SCHEMA, **self.header, "index": INDEX_FILE}
+        write_json_atomic(self.out / "recording.json", doc)
+        #: unbuffered, appending: each line reaches the file in one write
+        self._index = open(self.out / INDEX_FILE, "ab", buffering=0)  # noqa: SIM115
 
     def capture(self, cameras=SIDES, timeout_s: float = 1.0) -> dict[str, Frame]:
         frames = self.inner.capture(cameras, timeout_s)
@@ -88,14 +175,20 @@ class Recorder(RigWrapper):
         truths = {}
         if self._truth is not None:
             truths = {c: t for c, f in frames.items() if (t := self._truth(f)) is not None}
-        name = f"{len(self.captures):06d}"
+        name = f"{self.count:06d}"
         write_capture(self.out / name, frames, self.header, truths)
-        self.captures.append(name)
-        self._write_index()
+        # one write of one short line to a file opened for appending: a line is whole or
+        # cut short, never interleaved, and the cost stays the same for every capture
+        self._index.write((json.dumps({"capture": name}) + "\n").encode())
+        self.count += 1
 
-    def _write_index(self) -> None:
-        doc = {"schema": RECORDING_SCHEMA, **self.header, "captures": self.captures}
-        write_json_atomic(self.out / "recording.json", doc)
+    def close(self) -> None:
+        """Close the index and write recording.json's full list (`drop_unindexed`), then
+        close the wrapped rig."""
+        if not self._index.closed:
+            self._index.close()
+            drop_unindexed(self.out)
+        self.inner.close()
 
 
 class ReplayRig(Rig):
@@ -104,16 +197,11 @@ class ReplayRig(Rig):
 
     def __init__(self, rec_dir: str | Path, spec: RigSpec | None = None):
         self.dir = Path(rec_dir)
-        index = self.dir / "recording.json"
-        if not index.is_file():
-            raise FileNotFoundError(f"{self.dir} is not a recording: it has no recording.json")
-        doc = json.loads(index.read_text())
-        if doc.get("schema") != RECORDING_SCHEMA:
-            raise ValueError(f"{index}: schema {doc.get('schema')!r}, expected {RECORDING_SCHEMA}")
-        self.header = doc
+        index = read_recording_index(self.dir)
+        self.header = index.header
         self.spec = spec or RigSpec()
-        self.resolution = doc["resolution"]
-        self._names: list[str] = list(doc["captures"])
+        self.resolution = index.header["resolution"]
+        self._names: list[str] = index.captures
         self._next = {s: 0 for s in SIDES}
         self._clock_s = 0.0
         self._cache: dict[int, Capture] = {}
@@ -195,14 +283,22 @@ _CAPTURE_NAME = re.compile(r"^\d{6}$")
 
 
 def drop_unindexed(rec_dir: str | Path) -> list[str]:
-    """Remove capture directories of a recording that its recording.json does not list
-    (a capture cut short by Ctrl-C or a kill, before the index named it), so the recording
-    on disk is exactly its index. Returns the names removed."""
+    """Remove capture directories of a recording that its index does not list (a capture
+    cut short by Ctrl-C or a kill, before the index named it), so the recording on disk is
+    exactly its index; where the index is an append-only file, also write its list into
+    recording.json's "captures" once (a finished recording reads as one without the
+    file). Without recording.json every capture directory goes. Returns the names
+    removed."""
     rec = Path(rec_dir)
     if not rec.is_dir():
         return []
-    index = rec / "recording.json"
-    listed = set(json.loads(index.read_text())["captures"]) if index.is_file() else set()
+    listed: set[str] = set()
+    if (rec / "recording.json").is_file():
+        index = read_recording_index(rec)
+        listed = set(index.captures)
+        if "index" in json.loads((rec / "recording.json").read_text()):
+            doc = {**index.header, "index": INDEX_FILE, "captures": index.captures}
+            write_json_atomic(rec / "recording.json", doc)
     dropped = []
     for d in sorted(rec.iterdir()):
         if d.is_dir() and _CAPTURE_NAME.match(d.name) and d.name not in listed:

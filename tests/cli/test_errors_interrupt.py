@@ -184,6 +184,7 @@ def test_a_record_stopped_mid_capture_is_exactly_its_index_with_a_valid_mcap(
     assert sorted(p.name for p in out.iterdir()) == [
         "000000",
         "camera_info",
+        "captures.jsonl",  # the append-only index (synth.replay)
         "mcap",
         "recording.json",
     ]

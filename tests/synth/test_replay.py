@@ -93,3 +93,60 @@ def test_replay_checks_limits_and_refuses_a_used_directory(tmp_path):
     with pytest.raises(KeyError, match="no truth"):
         replay.truth(f)
     sim.close()
+
+
+def test_the_index_is_appended_per_capture_and_recording_json_written_once(tmp_path):
+    import json
+
+    from synth.replay import INDEX_FILE, drop_unindexed, read_recording_index
+
+    sim = SimRig("flat", "320x240", seed=0)
+    out = tmp_path / "rec"
+    rec = Recorder(sim, out, header={"scene": "flat"})
+    header_bytes = (out / "recording.json").read_bytes()
+    prev = b""
+    for k in range(3):
+        rec.capture()
+        # recording.json untouched; the index only grows, by one line a capture
+        assert (out / "recording.json").read_bytes() == header_bytes
+        now = (out / INDEX_FILE).read_bytes()
+        assert now.startswith(prev) and now.count(b"\n") == k + 1
+        assert json.loads(now.splitlines()[-1]) == {"capture": f"{k:06d}"}
+        prev = now
+    # a kill mid-capture: a directory the index does not list and a line cut short
+    (out / "000003").mkdir()
+    with open(out / INDEX_FILE, "ab") as f:
+        f.write(b'{"capt')
+    assert read_recording_index(out).captures == ["000000", "000001", "000002"]
+    assert len(ReplayRig(out)) == 3
+    assert drop_unindexed(out) == ["000003"]
+    doc = json.loads((out / "recording.json").read_text())
+    assert doc["captures"] == ["000000", "000001", "000002"] and doc["scene"] == "flat"
+    sim.close()
+
+
+def test_a_recording_that_lists_its_captures_in_recording_json_still_plays(tmp_path):
+    """The older layout (and a dataset's): no index file, the list in recording.json."""
+    import json
+
+    from synth.replay import INDEX_FILE, RECORDING_SCHEMA
+
+    sim = SimRig("flat", "320x240", seed=0)
+    rec = Recorder(sim, tmp_path / "rec")
+    live = [rec.capture()["left"].image for _ in range(2)]
+    rec.close()  # closes the index, lists the captures in recording.json, closes the sim
+    (tmp_path / "rec" / INDEX_FILE).unlink()
+    (tmp_path / "rec" / "recording.json").write_text(
+        json.dumps(
+            {
+                "schema": RECORDING_SCHEMA,
+                "resolution": "320x240",
+                "spec": sim.spec.name,
+                "captures": ["000000", "000001"],
+            }
+        )
+    )
+    replay = ReplayRig(tmp_path / "rec")
+    assert len(replay) == 2
+    for img in live:
+        assert replay.capture()["left"].image.tobytes() == img.tobytes()
