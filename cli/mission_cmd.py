@@ -155,7 +155,9 @@ def run(args: argparse.Namespace) -> int:
     from control.mission import Mission, MissionConfig
     from control.search_planner import PlanError
     from evaluation.faults import BlackEye, parse_fail_eye
+    from evaluation.scored_frames import scored_frames
     from evaluation.target_path import load_target_path
+    from synth.ground_truth import keep_truth
     from synth.replay import drop_unindexed
     from synth.scene import target_rest_position
 
@@ -236,7 +238,11 @@ def run(args: argparse.Namespace) -> int:
     error: RigError | None = None
     stopped_by = None  # Ctrl-C or a kill: the partial log is written, marked interrupted
     try:
-        with stop_signals_raise(), progress(lambda: _status(mission, sim), prefix="  mission: "):
+        with (
+            stop_signals_raise(),
+            progress(lambda: _status(mission, sim), prefix="  mission: "),
+            keep_truth(scored_frames(mission.log)),  # a long run keeps what scoring needs
+        ):
             log = mission.run()
     except RigError as exc:  # a device failed: stop everything, say which device
         rig.safe_stop()

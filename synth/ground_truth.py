@@ -7,7 +7,10 @@ perception and control only ever see `hw.interface.Frame`s.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -99,15 +102,43 @@ def frame_key(frame_or_key: Frame | tuple[str, int]) -> tuple[str, int]:
     return str(camera), int(seq)
 
 
+#: the predicates of the `keep_truth` blocks in force (innermost last)
+_KEEP: contextvars.ContextVar[tuple[Callable[[tuple[str, int]], bool], ...]] = (
+    contextvars.ContextVar("truth_keep", default=())
+)
+
+
+@contextlib.contextmanager
+def keep_truth(predicate: Callable[[tuple[str, int]], bool]):
+    """While the block runs, every TruthStore keeps (pins) the frames `predicate((camera,
+    seq))` says scoring needs, instead of evicting them when full: e.g. the frames a
+    mission log names for its detection and alignment, asked as each frame comes up for
+    eviction, so frames named after they were stored are still there. Whichever rig owns
+    the store (simulated, replayed, emulated)."""
+    token = _KEEP.set(_KEEP.get() + (predicate,))
+    try:
+        yield
+    finally:
+        _KEEP.reset(token)
+
+
 class TruthStore:
     """Frame truth by (camera, seq), bounded: at most `max_frames` entries (the oldest go),
-    and masks and depth images kept only for the newest `max_images` of them."""
+    and masks and depth images kept only for the newest `max_images` of them; plus the
+    pinned frames, which are never evicted (kept without their images): those given to
+    `pin`, and those a `keep_truth` predicate in force names when they come up for
+    eviction. `missing` counts the frames asked for (`get`) that had no truth."""
 
     def __init__(self, max_frames: int = 20000, max_images: int = 16):
         self.max_frames = max_frames
         self.max_images = max_images
         self._store: OrderedDict[tuple[str, int], FrameTruth] = OrderedDict()
         self._with_images: list[tuple[str, int]] = []
+        self._pinned: dict[tuple[str, int], FrameTruth] = {}
+        self._pins: set[tuple[str, int]] = set()
+        #: frames evicted, and distinct frames asked for that had no truth
+        self.evicted = 0
+        self._missed: set[tuple[str, int]] = set()
 
     def put(self, key: tuple[str, int], truth: FrameTruth) -> None:
         self._store[key] = truth
@@ -118,20 +149,39 @@ class TruthStore:
                 if old in self._store:
                     self._store[old] = self._store[old].light()
         while len(self._store) > self.max_frames:
-            self._store.popitem(last=False)
+            old, t = self._store.popitem(last=False)
+            keep = _KEEP.get()
+            if old in self._pins or any(k(old) for k in keep):
+                self._pinned[old] = t.light()
+            else:
+                self.evicted += 1
+
+    def pin(self, frame_or_key: Frame | tuple[str, int]) -> None:
+        """Never evict this frame's truth (stored now or later)."""
+        key = frame_key(frame_or_key)
+        self._pins.add(key)
 
     def get(self, frame_or_key: Frame | tuple[str, int]) -> FrameTruth:
         key = frame_key(frame_or_key)
-        try:
-            return self._store[key]
-        except KeyError:
+        t = self._store.get(key)
+        if t is None:
+            t = self._pinned.get(key)
+        if t is None:
+            self._missed.add(key)
             raise KeyError(
                 f"no truth for frame {key} (kept: the newest {self.max_frames} frames, "
-                "with truth requested)"
-            ) from None
+                f"with truth requested, and the pinned ones; {self.evicted} evicted)"
+            )
+        return t
+
+    @property
+    def missing(self) -> int:
+        """How many distinct frames were asked for (`get`) and had no truth."""
+        return len(self._missed)
 
     def __contains__(self, frame_or_key) -> bool:
-        return frame_key(frame_or_key) in self._store
+        key = frame_key(frame_or_key)
+        return key in self._store or key in self._pinned
 
     def __len__(self) -> int:
-        return len(self._store)
+        return len(self._store) + len(self._pinned)
