@@ -21,10 +21,14 @@ def main() -> None:
     ap.add_argument("--val-frames", type=int, default=1, help="validation frames per size")
     ap.add_argument("--batch", type=int, default=50, help="frames of the one-session batch")
     ap.add_argument("--scene", default="sand", help="built-in scene or a .toml file")
-    ap.add_argument("--quick", action="store_true", help="320x240 only, a 20-frame batch")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="seconds: one 320x240 draft and bare frame, no validation or batch",
+    )
     args = ap.parse_args()
     if args.quick:
-        result = bench_blender(("320x240",), 2, 1, 20, args.scene)
+        result = bench_blender(("320x240",), 1, 0, 0, args.scene)
     else:
         result = bench_blender(
             frames=args.frames, val_frames=args.val_frames, batch=args.batch, scene_name=args.scene

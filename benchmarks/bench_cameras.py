@@ -102,9 +102,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=2.0, help="seconds per run")
     ap.add_argument("--quality", type=int, default=90, help="JPEG quality")
+    ap.add_argument("--quick", action="store_true", help="seconds: 320x240, 0.3 s a run")
     args = ap.parse_args()
+    if args.quick:
+        args.seconds = 0.3
     runs = []
-    for width, height in ((320, 240), (640, 480)):
+    for width, height in ((320, 240),) if args.quick else ((320, 240), (640, 480)):
         for fps in (1000.0, 30.0):
             runs.append(run(width, height, fps, args.seconds, args.quality))
     out = {

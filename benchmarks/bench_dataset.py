@@ -274,7 +274,12 @@ def main() -> None:
         "--workers-only", action="store_true", help="only the --workers 1 vs 2 comparison"
     )
     ap.add_argument("--skip-workers", action="store_true", help="no --workers 1 vs 2 runs")
+    ap.add_argument(
+        "--quick", action="store_true", help="seconds: 2 pyrender samples at 320x240, no more"
+    )
     a = ap.parse_args()
+    if a.quick:
+        a.samples, a.resolution, a.skip_blender, a.skip_workers = 2, "320x240", True, True
     load0 = os.getloadavg()[0]
     res: dict = {}
     if a.workers_only:

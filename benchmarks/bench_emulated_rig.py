@@ -70,10 +70,12 @@ def stop_emulator(proc) -> int:
         return proc.wait()
 
 
-def run_mission(rig_toml: str, truth_dir: Path, out: Path, frames: int, timeout_s=300) -> dict:
+def run_mission(
+    rig_toml: str, truth_dir: Path, out: Path, frames: int, extra=(), timeout_s=300
+) -> dict:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cmd = [sys.executable, "-m", "cli.main", "mission", "--rig-config", rig_toml]
-    cmd += ["--truth", str(truth_dir), "--frames", str(frames), "--out", str(out)]
+    cmd += ["--truth", str(truth_dir), "--frames", str(frames), "--out", str(out), *extra]
     t0 = time.perf_counter()
     p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
     wall = time.perf_counter() - t0
@@ -95,11 +97,11 @@ def _stats(v) -> dict | None:
 
 
 def device_figures(rig_toml: str, truth_dir: Path, seconds: float = 3.0) -> dict:
-    from cli.mission_rig import _open_hardware, _wait_ready
+    from cli.mission_rig import open_hardware, wait_ready
 
-    rig = _open_hardware(rig_toml)
+    rig = open_hardware(rig_toml)
     try:
-        _wait_ready(rig, 20.0)
+        wait_ready(rig, 20.0)
         # frames per second through the HTTP cameras, heads still
         got = {"left": [], "right": []}
         dropped = {"left": 0, "right": 0}
@@ -171,14 +173,22 @@ def _per_frame_medians(rows: list[dict]) -> dict:
     return out
 
 
-def trial(base: Path, fps: float, frames: int, ptz: str, extra: tuple = ()) -> dict:
+def trial(
+    base: Path,
+    fps: float,
+    frames: int,
+    ptz: str,
+    extra: tuple = (),
+    mission_args: tuple = (),
+    device_s: float = 3.0,
+) -> dict:
     emu_dir = base / "emu"
     t0 = time.perf_counter()
     proc, ready = start_emulator(emu_dir, fps, ptz, extra)
     startup = time.perf_counter() - t0
     try:
-        m = run_mission(ready["rig_config"], emu_dir, base / "mission", frames)
-        dev = device_figures(ready["rig_config"], emu_dir)
+        m = run_mission(ready["rig_config"], emu_dir, base / "mission", frames, mission_args)
+        dev = device_figures(ready["rig_config"], emu_dir, device_s)
     finally:
         rc = stop_emulator(proc)
     doc = m["doc"]
@@ -213,14 +223,23 @@ def main(argv=None) -> int:
     ap.add_argument("--ptz", default="pelco-d", choices=["pelco-d", "visca-ip"])
     ap.add_argument("--wire-baud", type=int, default=9600, help="the heads' serial line")
     ap.add_argument("--poll-hz", type=float, default=10.0, help="head polls per second")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="seconds: 1 trial, a 90 deg scan, 3 tracked frames, 0.5 s of device figures",
+    )
     args = ap.parse_args(argv)
+    mission_args, device_s = (), 3.0
+    if args.quick:
+        args.trials, args.frames = 1, 3
+        mission_args, device_s = ("--roi-deg", "90x24"), 0.5
     extra = ("--wire-baud", str(args.wire_baud), "--poll-hz", str(args.poll_hz))
     out = []
     with tempfile.TemporaryDirectory(prefix="bench_emulated_rig_") as tmp:
         for k in range(args.trials):
             d = Path(tmp) / f"t{k}"
             d.mkdir()
-            out.append(trial(d, args.fps, args.frames, args.ptz, extra))
+            out.append(trial(d, args.fps, args.frames, args.ptz, extra, mission_args, device_s))
             print(json.dumps({"trial": k, **out[-1]}), file=sys.stderr, flush=True)
     doc = {
         "benchmark": "emulated_rig",

@@ -93,7 +93,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--scene", default="sand")
     ap.add_argument("--frames", type=int, default=90)
+    ap.add_argument("--quick", action="store_true", help="seconds: flat, 5 frames, 1 repeat")
     a = ap.parse_args()
+    if a.quick:
+        a.scene, a.frames, a.repeats = "flat", 5, 1
     runs = [one_run(a.scene, a.frames, profile=False) for _ in range(a.repeats)]
     prof = one_run(a.scene, a.frames, profile=True)
     best = min(runs, key=lambda r: r["wall_s"])

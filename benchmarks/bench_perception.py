@@ -27,7 +27,10 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20, help="search frames per resolution")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--resolutions", default=",".join(RESOLUTIONS))
+    ap.add_argument("--quick", action="store_true", help="seconds: 2 frames at 320x240")
     a = ap.parse_args()
+    if a.quick:
+        a.frames, a.resolutions = 2, "320x240"
     res = tuple(r for r in a.resolutions.split(",") if r)
     figures = measure(res, frames=a.frames, seed=a.seed)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None

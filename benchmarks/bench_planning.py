@@ -38,7 +38,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeats", type=int, default=2000, help="closed-form repeats")
     ap.add_argument("--opt-repeats", type=int, default=10, help="optimiser repeats")
+    ap.add_argument("--quick", action="store_true", help="seconds: 20 and 1 repeats")
     args = ap.parse_args()
+    if args.quick:
+        args.repeats, args.opt_repeats = 20, 1
     spec = RigSpec()
     tight = RigSpec(
         limits={

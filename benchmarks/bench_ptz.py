@@ -41,7 +41,8 @@ def _q(xs: list[float], p: float) -> float:
     return xs[min(len(xs) - 1, int(p * len(xs)))]
 
 
-def bench(protocol: str, seconds: float, rate_hz: float, seed: int) -> dict:
+def bench(protocol: str, seconds: float, rate_hz: float, seed: int, moves: int = 6) -> dict:
+    """The figures of one protocol (module docstring); `moves` command-to-motion trials."""
     rng = random.Random(seed)
     if protocol == "visca-ip":
         emu = ViscaIpEmulator(port=0)
@@ -64,7 +65,7 @@ def bench(protocol: str, seconds: float, rate_hz: float, seed: int) -> dict:
             rts.extend(s.round_trip_s * 1000 for s in head.read_position().samples)
         # command to motion, 10 times
         c2m, c2r = [], []
-        for i in range(6):
+        for i in range(moves):
             readings = []
             poller = HeadPoller([head], readings.append, rate_hz=rate_hz).start()
             time.sleep(0.3)
@@ -137,8 +138,16 @@ def main() -> None:
     ap.add_argument("--rate-hz", type=float, default=5.0, help="position poll rate")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--protocols", default="pelco-d,visca,visca-ip")
+    ap.add_argument(
+        "--quick", action="store_true", help="seconds: Pelco-D and VISCA/IP, 2 moves, 0.3 s"
+    )
     args = ap.parse_args()
-    out = {p: bench(p, args.seconds, args.rate_hz, args.seed) for p in args.protocols.split(",")}
+    moves = 6
+    if args.quick:
+        args.seconds, args.protocols, moves = 0.3, "pelco-d,visca-ip", 2
+    out = {
+        p: bench(p, args.seconds, args.rate_hz, args.seed, moves) for p in args.protocols.split(",")
+    }
     print(json.dumps(out, indent=1, allow_nan=False))
 
 

@@ -45,7 +45,10 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=200, help="samples in the set")
     ap.add_argument("--resolution", default="640x480")
     ap.add_argument("--model", default=None, help="a target model for the project's stack")
+    ap.add_argument("--quick", action="store_true", help="seconds: 4 samples at 320x240")
     a = ap.parse_args()
+    if a.quick:
+        a.samples, a.resolution = 4, "320x240"
     tmp = Path(tempfile.mkdtemp(prefix="bench-validate-"))
     try:
         s = tmp / "set"
