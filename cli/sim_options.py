@@ -233,7 +233,7 @@ def load_sim_inputs(args: argparse.Namespace, allow_no_target: bool = False):
                 "the simulator renders no lens distortion; set [sensor] distortion to "
                 "[0, 0, 0, 0, 0] in the rig file for simulation"
             )
-        scene = load_scene(args.scene)
+        scene = load_scene(args.scene, require_target=False)
         if scene.target is None and not allow_no_target:
             raise SceneError(
                 f"{scene.source}: target is missing: this command needs a scene with a "

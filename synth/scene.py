@@ -112,8 +112,10 @@ def builtin_scenes() -> list[str]:
     return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
 
 
-def load_scene(name_or_path: str | Path) -> SceneDef:
-    """A built-in scene by name ("flat", "sand") or a scene file by path."""
+def load_scene(name_or_path: str | Path, require_target: bool = True) -> SceneDef:
+    """A built-in scene by name ("flat", "sand") or a scene file by path. A file without
+    a [target] table is refused ("target is missing") unless `require_target` is False,
+    when it loads as a scene with no target (`SceneDef.target` None)."""
     p = Path(name_or_path)
     if p.suffix != ".toml":
         if str(name_or_path) not in builtin_scenes():
@@ -131,7 +133,7 @@ def load_scene(name_or_path: str | Path) -> SceneDef:
     except (OSError, UnicodeDecodeError) as exc:  # unreadable, or not text
         why = getattr(exc, "strerror", None) or type(exc).__name__
         raise SceneError(f"cannot read scene file {p} ({why}); give a TOML scene file") from None
-    return _parse(data, str(p))
+    return _parse(data, str(p), require_target)
 
 
 # --- parsing with errors that name file and key ------------------------------------------
@@ -213,7 +215,7 @@ def _object(t: _Table, kind: str) -> ObjectDef:
     return obj
 
 
-def _parse(data: dict, file: str) -> SceneDef:
+def _parse(data: dict, file: str, require_target: bool = True) -> SceneDef:
     top = _Table(data, "", file)
     name = top.get("name")
     ground = top.get("ground")
@@ -251,7 +253,8 @@ def _parse(data: dict, file: str) -> SceneDef:
         raise tt.err("cell_m", "gives more than a million terrain cells; use a larger cell")
     tt.done()
 
-    target = _object(top.table("target"), "target") if "target" in data else None
+    has = "target" in data or require_target  # a missing table: "target is missing"
+    target = _object(top.table("target"), "target") if has else None
     objs_raw = top.get("objects", [])
     if not isinstance(objs_raw, list):
         raise top.err("objects", "must be an array of tables ([[objects]])")

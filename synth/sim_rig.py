@@ -147,7 +147,7 @@ class SimRig(Rig):
             )
         self.resolution = resolution
         self.seed = seed
-        self.scene = compiled or compile_scene(load_scene(scene), seed)
+        self.scene = compiled or compile_scene(load_scene(scene, require_target=False), seed)
         #: the error profile (synth.realism) and this unit's models of it
         blas_on_own_thread()  # small products: BLAS threads only spin (synth.blas_threads)
         if realism is None or isinstance(realism, (str, Path)):

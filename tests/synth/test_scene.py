@@ -196,7 +196,10 @@ def _without_target(tmp_path, name: str = "flat"):
 def test_a_scene_file_without_a_target_is_a_scene_with_none(tmp_path, flat_scene):
     from synth.scene import target_rest_position
 
-    scene = load_scene(_without_target(tmp_path))
+    f = _without_target(tmp_path)
+    with pytest.raises(SceneError, match="target is missing"):
+        load_scene(f)  # where a target is required (the default)
+    scene = load_scene(f, require_target=False)
     assert scene.target is None and len(scene.objects) == 3
     compiled = compile_scene(scene, seed=0)
     assert compiled.target is None and not compiled.has_target and flat_scene.has_target

@@ -288,14 +288,14 @@ def test_renderers_draw_a_scene_without_target_as_the_scene_less_its_target(
 
 def test_sim_rig_frames_of_a_scene_without_target(tmp_path):
     from synth.ground_truth import TargetTruth, TruthRequest
-    from synth.scene import compile_scene, load_scene
+    from synth.scene import load_scene
     from synth.sim_rig import SimRig
 
     text = open(load_scene("flat").source).read()
     start = text.index("[target]")
     scene_file = tmp_path / "empty.toml"
     scene_file.write_text(text[:start] + text[text.index("[[objects]]", start) :])
-    rig = SimRig(compiled=compile_scene(load_scene(scene_file), 0), sensor_noise=False)
+    rig = SimRig(scene_file, sensor_noise=False)
     try:
         assert rig.target_position() is None
         with pytest.raises(ValueError, match="has no target"):
