@@ -226,13 +226,13 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="seconds: 1 trial, a 90 deg scan, 3 tracked frames, 0.5 s of device figures",
+        help="seconds: 1 trial, a 40 deg scan, 3 tracked frames, 0.5 s of device figures",
     )
     args = ap.parse_args(argv)
     mission_args, device_s = (), 3.0
     if args.quick:
         args.trials, args.frames = 1, 3
-        mission_args, device_s = ("--roi-deg", "90x24"), 0.5
+        mission_args, device_s = ("--roi-deg", "40x24"), 0.5
     extra = ("--wire-baud", str(args.wire_baud), "--poll-hz", str(args.poll_hz))
     out = []
     with tempfile.TemporaryDirectory(prefix="bench_emulated_rig_") as tmp:

@@ -13,7 +13,7 @@ as JSON, a proxy for the log in memory), rig and wall seconds. Prints one JSON d
 
 `growth_kib_per_frame` is (peak RSS of the longest run - of the shortest) / (frames
 between them); `log_kib_per_frame` the same for mission.json's size. 20,000 frames at
-320x240 take many minutes on a loaded 2-core machine; --quick (20 and 100 frames) takes
+320x240 take many minutes on a loaded 2-core machine; --quick (10 and 50 frames) takes
 seconds.
 """
 
@@ -64,9 +64,9 @@ def one_run(frames: int, out: Path) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", default="1000,20000", help="tracked frames of each run")
-    ap.add_argument("--quick", action="store_true", help="seconds: 20 and 100 frames")
+    ap.add_argument("--quick", action="store_true", help="seconds: 10 and 50 frames")
     a = ap.parse_args()
-    counts = [20, 100] if a.quick else [int(n) for n in a.frames.split(",") if n]
+    counts = [10, 50] if a.quick else [int(n) for n in a.frames.split(",") if n]
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench_mission_memory_") as tmp:
         for n in counts:
