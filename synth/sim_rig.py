@@ -495,7 +495,7 @@ class SimRig(Rig):
             joints=self.joints.positions(mid),
             T_world_robot=self.body.pose_true(mid),
             T_world_robot_est=self.body.pose_estimate(),
-            target_world_m=None if (p := self.target_position(mid)) is None else np.array(p, float),
+            target_world_m=_copy_or_none(self.target_position(mid)),
             illumination=self._illumination,
         )
         keep = sorted(self._exposures[side])[-4:]
@@ -582,7 +582,19 @@ class SimRig(Rig):
                 FrameTruth(
                     T_world_robot=exp.T_world_robot,
                     T_world_cam=T_world_cam,
-                    target=self._target_truth(exp, T_world_cam, intr_true, out.mask),
+                    target=_distorted_centre(
+                        target_truth(
+                            self.scene,
+                            exp.target_world_m,
+                            exp.T_world_robot,
+                            T_world_cam,
+                            intr_true,
+                            out.mask,
+                        ),
+                        exp.target_world_m,
+                        T_world_cam,
+                        intr_true,
+                    ),
                     target_position_world_m=None
                     if exp.target_world_m is None
                     else tuple(float(v) for v in exp.target_world_m),
@@ -608,12 +620,10 @@ class SimRig(Rig):
             T_world_robot=exp.T_world_robot_est,
         )
 
-    def _target_truth(self, exp: _Exposure, T_world_cam, intr_true: Intrinsics, mask):
-        """The target in this view (`TargetTruth.absent()` in a scene without one)."""
-        truth = target_truth(
-            self.scene, exp.target_world_m, exp.T_world_robot, T_world_cam, intr_true, mask
-        )
-        return _distorted_centre(truth, exp.target_world_m, T_world_cam, intr_true)
+
+def _copy_or_none(position_world_m) -> np.ndarray | None:
+    """A float copy of a target position (m), or None (a scene without a target)."""
+    return None if position_world_m is None else np.array(position_world_m, float)
 
 
 def _check_command(spec: RigSpec, targets: dict, speeds: dict | None) -> None:
@@ -636,7 +646,7 @@ def _check_velocities(velocities: dict) -> None:
 
 def _distorted_centre(truth, target_world_m, T_world_cam: np.ndarray, intr: Intrinsics):
     """The truth's target centre through the lens's distortion, where the renderer drew it
-    (target_truth projects with the pinhole)."""
+    (target_truth projects with the pinhole); an absent target's truth as it is."""
     if not any(intr.dist) or truth.center_px is None:
         return truth
     c_cam = apply_T(invert_T(T_world_cam), np.asarray(target_world_m, float)[None])
