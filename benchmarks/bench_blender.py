@@ -20,13 +20,16 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=3, help="draft and bare frames per size")
     ap.add_argument("--val-frames", type=int, default=1, help="validation frames per size")
     ap.add_argument("--batch", type=int, default=50, help="frames of the one-session batch")
-    ap.add_argument("--scene", default="sand", help="built-in scene or a .toml file")
+    ap.add_argument(
+        "--scene", default=None, help="built-in scene or a .toml file (sand; --quick: flat)"
+    )
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="seconds: one 320x240 draft and bare frame, no validation or batch",
+        help="seconds: one 320x240 draft and bare frame of flat, no validation or batch",
     )
     args = ap.parse_args()
+    args.scene = args.scene or ("flat" if args.quick else "sand")
     if args.quick:
         result = bench_blender(("320x240",), 1, 0, 0, args.scene)
     else:
