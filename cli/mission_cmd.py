@@ -23,14 +23,13 @@ from cli.main import CliError
 from cli.mission_inputs import load_mission_inputs
 from cli.out_dir import check_out_dir, is_empty_dir
 from cli.sim_options import (
+    TARGET_XYZ_HELP,
     HelpFormatter,
     add_sim_options,
-    check_above_ground,
-    check_in_world,
     make_sim_rig,
     number_type,
-    parse_numbers,
     parse_size_deg,
+    target_on_ground,
 )
 
 #: the target's default motion on the simulator (m/s, deg counter-clockwise from +x)
@@ -71,6 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "mission",
         help="run the search-align-zoom-track mission on the simulator or a hardware rig",
         description=(
+            f"The simulated target moves at {TARGET_SPEED_M_S:g} m/s unless "
+            "--target-speed-m-s 0 keeps it still. "
             "Run the whole mission (search with negatively correlated eyes at short focus, "
             "turn the body to the target, look with both eyes, zoom in, track with the "
             "colour particle filter) on the simulated rig (or the hardware rig of "
@@ -86,14 +87,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--target-xyz",
         default=None,
-        help="target start X,Y,Z world metres (default: the scene's target; Z is replaced "
-        "by the height at which it rests on the terrain; a Z under the ground is refused)",
+        help=TARGET_XYZ_HELP + " (default: the scene's target); a Z is replaced by the "
+        "height at which it rests there; the target then moves at --target-speed-m-s "
+        "(0 keeps it still) and stops where it meets an object",
     )
     p.add_argument(
         "--target-speed-m-s",
         type=float,
         default=None,
-        help=f"target speed (m/s) along --target-heading-deg (default {TARGET_SPEED_M_S:g})",
+        help=f"target speed (m/s) along --target-heading-deg (default {TARGET_SPEED_M_S:g}: "
+        "the target moves unless this is 0)",
     )
     p.add_argument(
         "--target-heading-deg",
@@ -269,6 +272,7 @@ def _sim_rig(args: argparse.Namespace):
     """(MissionRig, out) of the simulator the flags describe, the target's motion set."""
     from evaluation.mission_rigs import sim_mission_rig
     from evaluation.target_path import load_target_path
+    from synth.placement import stop_at_objects
     from synth.scene import target_rest_position
 
     path_xy = None if args.target_path is None else load_target_path(args.target_path)
@@ -278,33 +282,34 @@ def _sim_rig(args: argparse.Namespace):
         raise CliError(f"--target-speed-m-s must be in 0..2 m/s, got {speed}")
     out = check_out_dir(args.out, example="renders/mission")
     _check_frames_dir(args, out)
-    xyz = (
-        None
-        if args.target_xyz is None
-        else tuple(parse_numbers(args.target_xyz, "--target-xyz", (3,), "X,Y,Z (metres)"))
-    )
-    if xyz is not None:
-        check_in_world(xyz[:2], "--target-xyz")
     spec, compiled, has_target = load_mission_inputs(args)
-    if xyz is not None:
-        check_above_ground(compiled, xyz, "--target-xyz")
+    if args.target_xyz is not None and not has_target:
+        raise CliError(f"--target-xyz: scene {args.scene} has no [target] to place")
+    start = None
+    if has_target:  # on the ground at X,Y, clear of every object (synth.placement)
+        start = (
+            compiled.target.position_world_m
+            if args.target_xyz is None
+            else target_on_ground(compiled, args.target_xyz)
+        )
     sim = make_sim_rig(args, spec, compiled)
-    start = np.asarray(sim.scene.target.position_world_m if xyz is None else xyz, float)
-    h = math.radians(heading)
-    vel = speed * np.array([math.cos(h), math.sin(h)])
-
-    def trajectory(t_s: float) -> tuple[float, float, float]:
-        if not has_target:  # buried deep under the ground: in no view
-            return (0.0, 0.0, -50.0)
-        if path_xy is not None:
-            x, y = path_xy(t_s)
-        else:
-            x, y = start[:2] + vel * t_s
-        return target_rest_position(sim.scene, float(x), float(y))
-
-    sim.set_target_trajectory(trajectory)
     target = None
-    if has_target:
+    if has_target:  # a scene without a target has none to move
+        h = math.radians(heading)
+        vel = speed * np.array([math.cos(h), math.sin(h)])
+
+        def path(t_s: float) -> tuple[float, float]:
+            if path_xy is not None:
+                return path_xy(t_s)
+            return tuple(np.asarray(start[:2], float) + vel * t_s)
+
+        ground_xy = stop_at_objects(sim.scene, path)  # it stops where it meets an object
+
+        def trajectory(t_s: float) -> tuple[float, float, float]:
+            x, y = ground_xy(t_s)
+            return target_rest_position(sim.scene, float(x), float(y))
+
+        sim.set_target_trajectory(trajectory)
         target = {
             "start_world_m": [float(v) for v in trajectory(0.0)],
             "speed_m_s": speed,

@@ -123,8 +123,14 @@ def run_mission(
     error: RigError | None = None
     stopped_by: str | None = None
     health: dict[str, bool] = {}
-    try:
-        with around(status) if around is not None else nullcontext():
+    from evaluation.scored_frames import scored_frames
+    from synth.ground_truth import keep_truth
+
+    try:  # a long run keeps the truth its scores need (the simulator's store is bounded)
+        with (
+            around(status) if around is not None else nullcontext(),
+            keep_truth(scored_frames(mission.log)),
+        ):
             log = mission.run()
     except RigError as exc:  # a device failed: stop everything, say which device
         error, log = exc, mission.log

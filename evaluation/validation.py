@@ -183,7 +183,12 @@ def captures_of(d: Path) -> list[str]:
     rec = d / "recording.json"
     if not rec.is_file():
         raise InputError(f"{d} is not a dataset or recording: it has no recording.json")
-    names = list(json.loads(rec.read_text()).get("captures", []))
+    from synth.replay import read_recording_index
+
+    try:  # the append-only index (captures.jsonl) or an older recording's list
+        names = list(read_recording_index(d).captures)
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{rec}: cannot read its list of captures ({exc})") from None
     if not names:
         raise InputError(f"{d}/recording.json lists no captures")
     return names

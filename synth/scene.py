@@ -3,7 +3,10 @@
 `load_scene("sand")` reads a built-in scene, `load_scene(path)` any file of the same
 schema; `compile_scene(scene, seed)` turns it into a `CompiledScene` that both renderers
 draw. The same (scene, seed) always compiles to the same geometry. World frame REP-103
-(x forward, y left, z up), metres; colours linear RGB albedo.
+(x forward, y left, z up), metres; colours linear RGB albedo. A scene file without a
+`[target]` table is a scene with no target (`SceneDef.target` and `CompiledScene.target`
+None): it compiles, renders and has truth like any other, the truth saying the target is
+absent.
 """
 
 from __future__ import annotations
@@ -96,7 +99,8 @@ class SceneDef:
     description: str
     ground: str
     terrain: TerrainDef
-    target: ObjectDef
+    #: the red target, None for a scene without one (a scene file with no [target] table)
+    target: ObjectDef | None
     objects: tuple[ObjectDef, ...]
     rocks: RocksDef
     light: LightDef
@@ -110,8 +114,10 @@ def builtin_scenes() -> list[str]:
     return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
 
 
-def load_scene(name_or_path: str | Path) -> SceneDef:
-    """A built-in scene by name ("flat", "sand") or a scene file by path."""
+def load_scene(name_or_path: str | Path, require_target: bool = True) -> SceneDef:
+    """A built-in scene by name ("flat", "sand") or a scene file by path. A file without
+    a [target] table is refused ("target is missing") unless `require_target` is False,
+    when it loads as a scene with no target (`SceneDef.target` None)."""
     p = Path(name_or_path)
     if p.suffix != ".toml":
         if str(name_or_path) not in builtin_scenes():
@@ -129,7 +135,7 @@ def load_scene(name_or_path: str | Path) -> SceneDef:
     except (OSError, UnicodeDecodeError) as exc:  # unreadable, or not text
         why = getattr(exc, "strerror", None) or type(exc).__name__
         raise SceneError(f"cannot read scene file {p} ({why}); give a TOML scene file") from None
-    return _parse(data, str(p))
+    return _parse(data, str(p), require_target)
 
 
 # --- parsing with errors that name file and key ------------------------------------------
@@ -211,7 +217,7 @@ def _object(t: _Table, kind: str) -> ObjectDef:
     return obj
 
 
-def _parse(data: dict, file: str) -> SceneDef:
+def _parse(data: dict, file: str, require_target: bool = True) -> SceneDef:
     top = _Table(data, "", file)
     name = top.get("name")
     ground = top.get("ground")
@@ -249,7 +255,8 @@ def _parse(data: dict, file: str) -> SceneDef:
         raise tt.err("cell_m", "gives more than a million terrain cells; use a larger cell")
     tt.done()
 
-    target = _object(top.table("target"), "target")
+    has = "target" in data or require_target  # a missing table: "target is missing"
+    target = _object(top.table("target"), "target") if has else None
     objs_raw = top.get("objects", [])
     if not isinstance(objs_raw, list):
         raise top.err("objects", "must be an array of tables ([[objects]])")
@@ -653,11 +660,15 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
     parts = [_terrain_mesh(hf, scene.terrain, seed), _skirt_mesh(hf, scene.terrain)]
     # (name, vertices, faces, face normals or None, albedo, material, index, pos, static)
     meshes = []
-    tpos, *object_pos = _ground_positions(hf, [scene.target, *scene.objects])
-    tv, tf, tfn = _shape_arrays(scene.target.shape, scene.target.size_m)
-    meshes.append(("target", tv, tf, tfn, scene.target.albedo, "target", INDEX_TARGET, tpos, False))
+    tgt = scene.target
+    placed = _ground_positions(hf, ([] if tgt is None else [tgt]) + list(scene.objects))
+    tpos, object_pos = (None, placed) if tgt is None else (placed[0], placed[1:])
+    keep = [np.zeros(3)]
+    if tgt is not None:
+        tv, tf, tfn = _shape_arrays(tgt.shape, tgt.size_m)
+        meshes.append(("target", tv, tf, tfn, tgt.albedo, "target", INDEX_TARGET, tpos, False))
+        keep.append(np.asarray(tpos))
     spheres = []
-    keep = [np.zeros(3), np.asarray(tpos)]
     for i, (o, pos) in enumerate(zip(scene.objects, object_pos, strict=True)):
         ov, of, ofn = _shape_arrays(o.shape, o.size_m)
         meshes.append(
@@ -686,7 +697,7 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
         name=scene.name,
         seed=seed,
         parts=parts,
-        target=TargetInfo(scene.target.shape, scene.target.size_m, tpos, scene.target.albedo),
+        target=None if tgt is None else TargetInfo(tgt.shape, tgt.size_m, tpos, tgt.albedo),
         sun=Sun(sun_dir, L.sun_irradiance),
         sky=Sky(L.ambient, L.sky),
         terrain=hf,
@@ -696,6 +707,9 @@ def compile_scene(scene: SceneDef, seed: int = 0) -> CompiledScene:
 
 
 def target_rest_position(compiled: CompiledScene, x: float, y: float) -> tuple[float, float, float]:
-    """Centre of the scene's target resting on the terrain at (x, y)."""
+    """Centre of the scene's target resting on the terrain at (x, y); a SceneError for a
+    scene without a target."""
     t = compiled.target
+    if t is None:
+        raise SceneError(f"scene {compiled.name!r} has no target to place")
     return (x, y, float(compiled.terrain.height_at(x, y)) + _half_height(t.shape, t.size_m))

@@ -80,7 +80,7 @@ class _Exposure:
     joints: JointState
     T_world_robot: np.ndarray
     T_world_robot_est: np.ndarray
-    target_world_m: np.ndarray
+    target_world_m: np.ndarray | None  # None: the scene has no target
     illumination: float
 
 
@@ -147,7 +147,7 @@ class SimRig(Rig):
             )
         self.resolution = resolution
         self.seed = seed
-        self.scene = compiled or compile_scene(load_scene(scene), seed)
+        self.scene = compiled or compile_scene(load_scene(scene, require_target=False), seed)
         #: the error profile (synth.realism) and this unit's models of it
         blas_on_own_thread()  # small products: BLAS threads only spin (synth.blas_threads)
         if realism is None or isinstance(realism, (str, Path)):
@@ -190,7 +190,12 @@ class SimRig(Rig):
         self._owns_backend = renderer is None
         self._clock_s = 0.0
         self._target_fn: Callable[[float], tuple[float, float, float]] | None = None
-        self._target_pos = np.asarray(self.scene.target.position_world_m, float)
+        #: the target's fixed centre (m, world); None for a scene without a target
+        self._target_pos = (
+            None
+            if self.scene.target is None
+            else np.asarray(self.scene.target.position_world_m, float)
+        )
         self._illumination = 1.0
         #: exposure time (s) and start offset (s) of each camera's exposure ticks
         ex = self._rt.exposure
@@ -374,7 +379,8 @@ class SimRig(Rig):
 
     def set_target(self, position_world_m: tuple[float, float, float]) -> None:
         """Put the target's centre at a fixed world position (m) from now on (exposures whose
-        middle has passed keep what they saw)."""
+        middle has passed keep what they saw); a ValueError in a scene without a target."""
+        self._need_target()
         p = np.asarray(position_world_m, float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"target position must be 3 finite numbers, got {position_world_m}")
@@ -389,11 +395,21 @@ class SimRig(Rig):
         self._illumination = float(scale)
 
     def set_target_trajectory(self, fn: Callable[[float], tuple[float, float, float]]) -> None:
-        """Move the target along `fn(t_s) -> (x, y, z)` world metres (rig time)."""
+        """Move the target along `fn(t_s) -> (x, y, z)` world metres (rig time); a
+        ValueError in a scene without a target."""
+        self._need_target()
         self._target_fn = fn
 
-    def target_position(self, t_s: float | None = None) -> np.ndarray:
+    def _need_target(self) -> None:
+        if self.scene.target is None:
+            raise ValueError(f"scene {self.scene.name!r} has no target to place or move")
+
+    def target_position(self, t_s: float | None = None) -> np.ndarray | None:
+        """The target's true centre (m, world) at rig time `t_s` (default now); None in a
+        scene without a target."""
         t = self._clock_s if t_s is None else t_s
+        if self._target_pos is None and self._target_fn is None:
+            return None
         if self._target_fn is not None:
             return np.asarray(self._target_fn(t), float)
         return self._target_pos
@@ -508,7 +524,7 @@ class SimRig(Rig):
             joints=self.joints.positions(mid),
             T_world_robot=self.body.pose_true(mid),
             T_world_robot_est=self.body.pose_estimate(),
-            target_world_m=np.array(self.target_position(mid), float),
+            target_world_m=_copy_or_none(self.target_position(mid)),
             illumination=self._illumination,
         )
         keep = sorted(self._exposures[side])[-4:]
@@ -572,7 +588,7 @@ class SimRig(Rig):
             RenderView(
                 T_world_cam,
                 intr_true,
-                make_T(t=exp.target_world_m),
+                None if exp.target_world_m is None else make_T(t=exp.target_world_m),
                 want.depth,
                 want.mask,
                 want.instances,
@@ -608,7 +624,9 @@ class SimRig(Rig):
                         T_world_cam,
                         intr_true,
                     ),
-                    target_position_world_m=tuple(float(v) for v in exp.target_world_m),
+                    target_position_world_m=None
+                    if exp.target_world_m is None
+                    else tuple(float(v) for v in exp.target_world_m),
                     mask=out.mask if want.mask else None,
                     depth_m=out.depth_m if want.depth else None,
                     joints=joints_true,
@@ -632,6 +650,11 @@ class SimRig(Rig):
         )
 
 
+def _copy_or_none(position_world_m) -> np.ndarray | None:
+    """A float copy of a target position (m), or None (a scene without a target)."""
+    return None if position_world_m is None else np.array(position_world_m, float)
+
+
 def _check_command(spec: RigSpec, targets: dict, speeds: dict | None) -> None:
     """What JointSet.command refuses, checked when a command is given (it acts later)."""
     check_joint_limits(spec, targets)
@@ -652,7 +675,7 @@ def _check_velocities(velocities: dict) -> None:
 
 def _distorted_centre(truth, target_world_m, T_world_cam: np.ndarray, intr: Intrinsics):
     """The truth's target centre through the lens's distortion, where the renderer drew it
-    (target_truth projects with the pinhole)."""
+    (target_truth projects with the pinhole); an absent target's truth as it is."""
     if not any(intr.dist) or truth.center_px is None:
         return truth
     c_cam = apply_T(invert_T(T_world_cam), np.asarray(target_world_m, float)[None])
