@@ -37,6 +37,11 @@ def azimuth_from_body(p_robot: np.ndarray) -> float:
 TURN_TOLERANCE_RAD = math.radians(0.05)
 #: control period (s) of a turn: how often the pose estimate is read and drive() re-sent
 TURN_STEP_S = 0.01
+#: the yaw rate (rad/s) of the pose estimate below which the body counts as stopped: a
+#: gyro-fused heading moves when the body does not (its bias, up to 1 deg/s uncalibrated,
+#: and its noise), so "the estimate changed" does not say "the body turns"; stopping from
+#: this rate overshoots by w^2 / (2 a), under 0.02 deg at the base's acceleration limit
+STOPPED_RATE_RAD_S = math.radians(2.0)
 #: the deceleration planned (a share of the base's limit), so the wheels, which lag the
 #: command by one ramp step, can follow it and the turn does not overshoot
 TURN_DECEL_SHARE = 0.8
@@ -83,8 +88,9 @@ def turn_body(
     while rig.now_s() - t0 < budget:
         est = rig.pose_estimate()
         raw = _yaw(est.T_world_robot)
-        if est.stamp_s > last_stamp:  # a new odometry reading: did the body turn?
-            moving = abs(_wrap(raw - last_raw)) > 1e-6
+        if est.stamp_s > last_stamp:  # a new odometry reading: is the body turning?
+            rate = abs(_wrap(raw - last_raw)) / (est.stamp_s - last_stamp)
+            moving = rate > STOPPED_RATE_RAD_S
             last_stamp, last_raw = est.stamp_s, raw
         # a hardware rig's odometry is polled (tens of ms old): add the turn the commands
         # sent since its stamp will have made, so the loop does not overshoot (zero for a

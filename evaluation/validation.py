@@ -211,7 +211,7 @@ def validate_set(
     workers: int = 1,
     max_bearing_error_deg: float | None = None,
     out: str | Path | None = None,
-    progress=sys.stderr,
+    progress: bool = True,
 ) -> Validation:
     """Run the stack on every sample of set `d`, score it, write the document to `out`
     (default `default_out`) and its plot beside it. `max_bearing_error_deg`: the gate on
@@ -247,8 +247,9 @@ def validate_set(
             if problem is not None:
                 raise InputError(problem)
             records += recs
-            if progress is not None and (k + 1) % max(1, len(names) // 10) == 0:
-                print(f"  {k + 1}/{len(names)} samples", file=progress)
+            if progress and (k + 1) % max(1, len(names) // 10) == 0:
+                # sys.stderr as it is now (a default bound at import goes stale)
+                print(f"  {k + 1}/{len(names)} samples", file=sys.stderr)
     except KeyboardInterrupt:  # Ctrl-C or a stop signal: the workers go now
         if pool is not None:
             from synth.worker_lifetime import stop_pool
