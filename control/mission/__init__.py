@@ -6,15 +6,17 @@ Driven only through `hw.interface.Rig` (capture, command, drive, now_s, pose, st
 wait, wait_settled) and its clock, so the same code drives the simulated, replayed or
 hardware rig. One module per phase (search, vantage, align, zoom, track), a state machine
 that moves between them and logs each transition with its rig time and reason
-(state_machine), the shared state (context), the range filter (range_filter), the eyes'
-health (eyes) and the graded outcome (outcome).
+(state_machine), the shared state (context), the target estimate the behaviours share
+(target_estimate) with its range filter (range_filter), the measurements that feed it
+(measurement), the eyes' health (eyes) and the graded outcome (outcome).
 """
 
 from __future__ import annotations
 
 from control.mission.align import Align
 from control.mission.config import SEARCH_MODES, MissionConfig
-from control.mission.context import MissionContext, point_on_ray
+from control.mission.context import MissionContext
+from control.mission.measurement import point_on_ray
 from control.mission.outcome import grade
 from control.mission.search import Planner, Search
 from control.mission.state_machine import StateMachine

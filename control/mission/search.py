@@ -25,7 +25,8 @@ import math
 import numpy as np
 
 from control.aiming import azimuth_from_body, turn_body, world_to_robot
-from control.mission.context import MissionContext, point_on_ray, yaw_of
+from control.mission.context import MissionContext, yaw_of
+from control.mission.measurement import point_on_ray
 from control.mission.state_machine import Transition
 from control.mission_log import DetectionRecord, ScanDetection, SearchRecord
 from control.search_planner import ScanPlan, plan_search
@@ -96,8 +97,8 @@ class Search:
         if ctx.search_started_s is None:
             ctx.search_started_s = ctx.now()
         pre_turn = 0.0
-        if ctx.last_seen is not None:  # re-search: start where it was last seen
-            az = azimuth_from_body(world_to_robot(ctx.rig.pose(), ctx.last_seen[0]))
+        if ctx.target.last_seen_m is not None:  # re-search: start where it was last seen
+            az = azimuth_from_body(world_to_robot(ctx.rig.pose(), ctx.target.last_seen_m))
             ctx.command({"neck_pan_rad": 0.0})
             turn_body(ctx.rig, az, cfg.turn_rate_rad_s)
             pre_turn = az
@@ -250,7 +251,8 @@ class Search:
                 seen.append((float(w[0]), float(w[1]), float(f.saliency)))
 
     def _accept(self, ctx: MissionContext, frame, det) -> None:
-        """The target's first position from the chosen detection (ray + range)."""
+        """The target's first position from the chosen detection (ray + range): the
+        target estimate restarts on it."""
         if det.range_mono_m is not None and math.isfinite(det.range_mono_m):
             rng, src = float(det.range_mono_m), f"monocular {det.range_source}"
         else:
@@ -271,10 +273,10 @@ class Search:
                 seq=frame.seq,
             )
         )
-        meas = ctx.measurement(
+        meas = ctx.measure(
             {frame.camera: frame}, {frame.camera: det.center_px}, {frame.camera: b}, rng
         )
-        ctx.fuse(meas, frame.stamp_s, reset=True)
+        ctx.target.fuse(meas, frame.stamp_s, reset=True)
 
 
 def _footprint(frame, fov_rad) -> tuple[str, float, float, float, float]:

@@ -19,12 +19,10 @@ import numpy as np
 
 from control.aiming import azimuth_from_body, predict_pose, world_to_robot
 from control.mission.context import MissionContext
+from control.mission.measurement import eyes_origin_world
 from control.mission.state_machine import Transition, back_to_search
 from control.mission_log import TrackRecord
 from hw.spec import SIDES
-
-#: measurements rejected in a row before the trackers restart from a fresh detection
-REJECTS_TO_RESTART = 3
 
 
 class Track:
@@ -72,7 +70,7 @@ class Track:
             for s, uv in centres.items():
                 ctx.note_pixel(frames[s], uv)
             mono = None
-            if len(centres) == 1 and ctx.filter_source != "stereo":
+            if len(centres) == 1 and not ctx.target.ranged_by_stereo:
                 # one eye measures and the filter has no stereo fix since it (re)started:
                 # the range from that eye's detection (its known size or the ground
                 # plane); with a stereo fix, the ray alone keeps the filter's range. (One
@@ -83,16 +81,16 @@ class Track:
                 d = ctx.perception.detect(frames[s])
                 if d.detected and d.range_mono_m is not None and math.isfinite(d.range_mono_m):
                     mono = float(d.range_mono_m)
-            meas = ctx.measurement(frames, centres, bearings, mono) if centres else None
-            up = ctx.fuse(meas, stamp) if meas is not None else None
+            meas = ctx.measure(frames, centres, bearings, mono) if centres else None
+            up = ctx.target.fuse(meas, stamp) if meas is not None else None
             if up is None:
                 ctx.target.predict_to(stamp)
             elif (
                 not up.accepted
                 and fresh
                 and fresh == set(centres)
-                and _plausible(ctx, meas)
-                and (meas[3] == "stereo" or (mono is not None and len(ctx.eyes.alive) == 1))
+                and ctx.target.could_have_reached(meas.point_world_m, ctx.now())
+                and (meas.kind == "stereo" or (mono is not None and len(ctx.eyes.alive) == 1))
             ):
                 # fresh detections the filter still rejects: the target manoeuvred beyond
                 # what the motion model expects; the detections are believed. One eye's only
@@ -106,10 +104,10 @@ class Track:
                     f"fresh detection rejected at {up.distance_sigma:.1f} sigma: "
                     "the filter restarts on it",
                 )
-                up = ctx.fuse(meas, stamp, reset=True)
+                up = ctx.target.fuse(meas, stamp, reset=True)
             accepted = up is not None and up.accepted
             rejected = up is not None and not up.accepted
-            if rejected and ctx.target.rejected_in_row >= REJECTS_TO_RESTART:
+            if rejected and ctx.target.keeps_rejecting():
                 live.clear()  # the trackers hold something the filter does not believe
                 ctx.event(
                     "outlier",
@@ -120,9 +118,8 @@ class Track:
                 unseen_since = None
             elif unseen_since is None:
                 unseen_since = stamp
-            origin = ctx.eyes_origin_world(frames)
-            # a range from one eye's monocular range alone is never sure
-            unsure = ctx.target.unsure(origin) or ctx.filter_source != "stereo"
+            origin = eyes_origin_world(frames)
+            unsure = ctx.target.unsure(origin)  # one eye's monocular range is never sure
             range_m = float(np.linalg.norm(ctx.target.position - origin))
             p_now = world_to_robot(f0.T_world_robot, ctx.target.position)
             if cfg.follow:
@@ -176,18 +173,3 @@ class Track:
         if ground < cfg.keep_min_range_m:  # too near: back off, whatever the heading
             fwd = min(fwd, -vmax)
         return float(np.clip(fwd, -vmax, vmax)), yaw
-
-
-#: the fastest a target may move (m/s) for a fresh detection to restart the filter, and the
-#: slack (m) on top
-PLAUSIBLE_SPEED_M_S = 1.0
-PLAUSIBLE_SLACK_M = 0.3
-
-
-def _plausible(ctx: MissionContext, meas) -> bool:
-    """Could the target have got from where it was last measured to `meas` since then?"""
-    if ctx.last_seen is None:
-        return True
-    p, t = ctx.last_seen
-    dt = max(0.0, ctx.now() - t)
-    return float(np.linalg.norm(meas[0] - p)) <= PLAUSIBLE_SLACK_M + PLAUSIBLE_SPEED_M_S * dt
