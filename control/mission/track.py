@@ -1,175 +1,350 @@
 """TRACK: a colour particle filter per eye; each frame the tracked centres give a
 measurement of the target's world position (stereo when both eyes have it, else one
-eye's ray), which the range filter (`range_filter.RangeFilter`) fuses or rejects as an
-outlier. The eyes aim where the filter predicts the target at the next exposure. With
-`follow`, the body turns towards the target and keeps its ground range (never nearer
-than `keep_min_range_m`), backing off as fast as `follow_max_speed_m_s` allows; it holds
-its range while the filter is unsure.
+eye's ray), which the target estimate (`target_estimate.TargetEstimate`, its range filter)
+fuses or rejects as an outlier. The eyes aim where the estimate predicts the target at the
+next exposure. With `follow`, the body turns towards the target and keeps its ground range
+(never nearer than `keep_min_range_m`), backing off as fast as `follow_max_speed_m_s`
+allows; it holds its range while the estimate is unsure.
+
+Each frame is four steps: observe (the trackers, or fresh detections), estimate (fuse the
+measurement), act (the body follows, the eyes aim ahead), record (the TrackRecord); then
+the loss watch.
 
 A frame without an accepted measurement is *predicted*; an eye whose tracker is lost or
-whose measurements the filter keeps rejecting looks for the target afresh. Unseen for
+whose measurements the estimate keeps rejecting looks for the target afresh. Unseen for
 longer than `lost_grace_s`, the target is lost: the body stops, the lenses go back to
-short focus, and the robot searches again, starting where it was last seen."""
+short focus, and the robot searches again, starting where it was last seen.
+
+Frames: robot and world REP-103 (x forward, y left, z up), metres; pixels OpenCV; rig
+clock seconds."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from control.aiming import azimuth_from_body, predict_pose, world_to_robot
 from control.mission.context import MissionContext
-from control.mission.measurement import eyes_origin_world
+from control.mission.measurement import Measurement, eyes_origin_world
+from control.mission.range_filter import FilterUpdate
 from control.mission.state_machine import Transition, back_to_search
 from control.mission_log import TrackRecord
+from hw.interface import Frame
 from hw.spec import SIDES
+from perception.pipeline import Detection, Perception
+
+
+@dataclass
+class Sighting:
+    """What the eyes saw in one frame: each eye's frame; the centres the mission uses (px:
+    a tracker's refined centre, or a fresh detection's) and their bearings; the eyes whose
+    centre is a fresh detection; the particle filters' own estimates (px) and match
+    scores; and one eye's monocular range (m) when only that eye sees the target and the
+    estimate has no stereo fix."""
+
+    frames: dict[str, Frame]
+    centres: dict[str, tuple[float, float]] = field(default_factory=dict)
+    bearings: dict = field(default_factory=dict)
+    fresh: set[str] = field(default_factory=set)
+    filter_px: dict[str, tuple[float, float]] = field(default_factory=dict)
+    rho: dict[str, float] = field(default_factory=dict)
+    mono_range_m: float | None = None
+
+    @property
+    def first(self) -> Frame:
+        return self.frames[next(iter(self.frames))]
+
+    @property
+    def stamp_s(self) -> float:
+        """The exposure stamp (rig s) of the first eye's frame."""
+        return self.first.stamp_s
+
+    @property
+    def only_fresh(self) -> bool:
+        """Every centre this frame is a fresh detection (and there is one)."""
+        return bool(self.fresh) and self.fresh == set(self.centres)
+
+
+@dataclass(frozen=True)
+class FrameEstimate:
+    """The target estimate after one frame: the filter's update (None: predicted, no
+    measurement), its position (world m) and range (m) from the eyes' midpoint
+    (`origin_world_m`, world m), the range 1-sigma (m), and whether it is unsure."""
+
+    update: FilterUpdate | None
+    position_world_m: np.ndarray
+    origin_world_m: np.ndarray
+    range_m: float
+    range_sigma_m: float
+    unsure: bool
+
+    @property
+    def accepted(self) -> bool:
+        return self.update is not None and self.update.accepted
+
+    @property
+    def rejected(self) -> bool:
+        return self.update is not None and not self.update.accepted
+
+
+class Trackers:
+    """The colour particle filter of each eye, and which eyes' are live (following the
+    target); an eye without a live one looks for the target afresh."""
+
+    def __init__(self, perception: Perception):
+        self.perception = perception
+        self.live: set[str] = set()
+
+    def start(self, frames: dict[str, Frame], dets: dict[str, Detection]) -> None:
+        """Start a tracker in each eye whose detection in `frames` found the target."""
+        for s, d in dets.items():
+            if d.detected:
+                self.perception.start_tracking(frames[s], d.center_px, d.bbox_px)
+                self.live.add(s)
+
+    def restart(self) -> None:
+        """Every eye looks afresh at its next frame."""
+        self.live.clear()
+
+    def look(self, frames: dict[str, Frame]) -> Sighting:
+        """Track in each eye's frame; an eye with no live tracker (or whose tracker lost
+        the target) detects afresh, and a detection starts its tracker."""
+        seen = Sighting(frames)
+        for s in SIDES:
+            if s not in frames:
+                self.live.discard(s)
+                continue
+            if s in self.live:
+                r = self.perception.track(frames[s])
+                seen.rho[s] = r.state.rho
+                if not r.lost:
+                    seen.centres[s], seen.bearings[s] = r.center_px, r.bearing
+                    seen.filter_px[s] = r.state.center_px
+                    continue
+                self.live.discard(s)
+            d = self.perception.detect(frames[s])
+            if d.detected:
+                self.perception.start_tracking(frames[s], d.center_px, d.bbox_px)
+                self.live.add(s)
+                seen.centres[s], seen.bearings[s] = d.center_px, d.bearing
+                seen.fresh.add(s)
+        return seen
+
+
+class LossWatch:
+    """How long the target has gone without an accepted measurement: unseen for longer
+    than `grace_s` (rig s), it is lost."""
+
+    def __init__(self, grace_s: float):
+        self.grace_s = grace_s
+        #: stamp (rig s) of the first frame since the last accepted measurement
+        self.unseen_since_s: float | None = None
+
+    def note(self, measured: bool, stamp_s: float) -> None:
+        if measured:
+            self.unseen_since_s = None
+        elif self.unseen_since_s is None:
+            self.unseen_since_s = stamp_s
+
+    def lost(self, stamp_s: float) -> bool:
+        return self.unseen_since_s is not None and stamp_s - self.unseen_since_s > self.grace_s
 
 
 class Track:
+    """The TRACK behaviour: a `TrackingRun` each time the mission enters the phase."""
+
     def run(self, ctx: MissionContext) -> Transition:
-        cfg = ctx.cfg
-        live: set[str] = set()
-        for s, d in ctx.last_dets.items():
-            if d.detected:
-                ctx.perception.start_tracking(ctx.last_frames[s], d.center_px, d.bbox_px)
-                live.add(s)
+        return TrackingRun(ctx).run()
+
+
+class TrackingRun:
+    """One stay in TRACK, from the detections ZOOM left (`ctx.last_dets`) to the frame
+    count or the target's loss."""
+
+    def __init__(self, ctx: MissionContext):
+        self.ctx = ctx
+        self.trackers = Trackers(ctx.perception)
+        self.trackers.start(ctx.last_frames, ctx.last_dets)
         ctx.target.forget_velocity()  # tracking measures the motion frame by frame
         p0 = world_to_robot(ctx.rig.pose(), ctx.target.position)
-        range_keep = max(math.hypot(p0[0], p0[1]), cfg.keep_min_range_m)
-        drive = (0.0, 0.0)
-        unseen_since: float | None = None
-        while ctx.tracked < cfg.track_frames:
+        #: the ground range (m) the body keeps: where tracking began, never nearer than
+        #: keep_min_range_m
+        self.range_keep_m = max(math.hypot(p0[0], p0[1]), ctx.cfg.keep_min_range_m)
+        self.loss = LossWatch(ctx.cfg.lost_grace_s)
+        #: the body command (forward m/s, yaw rate rad/s left +)
+        self.drive = (0.0, 0.0)
+
+    def run(self) -> Transition:
+        ctx = self.ctx
+        while ctx.tracked < ctx.cfg.track_frames:
             frames = ctx.capture()
             if not frames:
                 continue
-            centres: dict[str, tuple[float, float]] = {}
-            fresh: set[str] = set()  # eyes whose centre is a fresh detection this frame
-            filt: dict[str, tuple[float, float]] = {}  # the particle filters' own estimates
-            bearings = {}
-            rho: dict[str, float] = {}
-            for s in SIDES:
-                if s not in frames:
-                    live.discard(s)
-                    continue
-                if s in live:
-                    r = ctx.perception.track(frames[s])
-                    rho[s] = r.state.rho
-                    if not r.lost:
-                        centres[s], bearings[s] = r.center_px, r.bearing
-                        filt[s] = r.state.center_px
-                        continue
-                    live.discard(s)
-                d = ctx.perception.detect(frames[s])  # no live tracker: look afresh
-                if d.detected:
-                    ctx.perception.start_tracking(frames[s], d.center_px, d.bbox_px)
-                    live.add(s)
-                    centres[s], bearings[s] = d.center_px, d.bearing
-                    fresh.add(s)
-            f0 = frames[next(iter(frames))]
-            stamp = f0.stamp_s
-            for s, uv in centres.items():
-                ctx.note_pixel(frames[s], uv)
-            mono = None
-            if len(centres) == 1 and not ctx.target.ranged_by_stereo:
-                # one eye measures and the filter has no stereo fix since it (re)started:
-                # the range from that eye's detection (its known size or the ground
-                # plane); with a stereo fix, the ray alone keeps the filter's range. (One
-                # eye's ray at the filter's own range carries no range, and the filter's
-                # velocity along the ray then feeds on itself: a target half behind a box
-                # ran its range from 8 m to 0.1 m in three frames.)
-                s = next(iter(centres))
-                d = ctx.perception.detect(frames[s])
-                if d.detected and d.range_mono_m is not None and math.isfinite(d.range_mono_m):
-                    mono = float(d.range_mono_m)
-            meas = ctx.measure(frames, centres, bearings, mono) if centres else None
-            up = ctx.target.fuse(meas, stamp) if meas is not None else None
-            if up is None:
-                ctx.target.predict_to(stamp)
-            elif (
-                not up.accepted
-                and fresh
-                and fresh == set(centres)
-                and ctx.target.could_have_reached(meas.point_world_m, ctx.now())
-                and (meas.kind == "stereo" or (mono is not None and len(ctx.eyes.alive) == 1))
-            ):
-                # fresh detections the filter still rejects: the target manoeuvred beyond
-                # what the motion model expects; the detections are believed. One eye's only
-                # where that eye is the last one working and its detection carries its own
-                # range: one eye's ray at the filter's own range holds no range, and a filter
-                # restarted on it, thin across that ray, fuses the next ray from the same eye
-                # into a point near the eye itself; while the other eye works and sees
-                # nothing, the target is going behind something
-                ctx.event(
-                    "filter_reset",
-                    f"fresh detection rejected at {up.distance_sigma:.1f} sigma: "
-                    "the filter restarts on it",
-                )
-                up = ctx.target.fuse(meas, stamp, reset=True)
-            accepted = up is not None and up.accepted
-            rejected = up is not None and not up.accepted
-            if rejected and ctx.target.keeps_rejecting():
-                live.clear()  # the trackers hold something the filter does not believe
-                ctx.event(
-                    "outlier",
-                    f"{ctx.target.rejected_in_row} measurements in a row rejected "
-                    f"({up.distance_sigma:.1f} sigma): trackers restart",
-                )
-            if accepted:
-                unseen_since = None
-            elif unseen_since is None:
-                unseen_since = stamp
-            origin = eyes_origin_world(frames)
-            unsure = ctx.target.unsure(origin)  # one eye's monocular range is never sure
-            range_m = float(np.linalg.norm(ctx.target.position - origin))
-            p_now = world_to_robot(f0.T_world_robot, ctx.target.position)
-            if cfg.follow:
-                drive = self._follow(ctx, p_now, range_keep, hold=unsure or not accepted)
-                ctx.rig.drive(*drive)
-            ahead = ctx.now() + ctx.period_s
-            T_next = predict_pose(ctx.rig.pose(), drive[0], drive[1], ctx.period_s)
-            p_next = world_to_robot(T_next, ctx.target.position_at(ahead))
-            ctx.command(ctx.kin.aim_targets(p_next))
-            ctx.tracked += 1
-            ctx.log.track.append(
-                TrackRecord(
-                    stamp_s=stamp,
-                    center_px=centres,
-                    rho=rho,
-                    lost={s: s not in centres for s in SIDES},
-                    position_world_m=tuple(float(v) for v in ctx.target.position),
-                    range_m=range_m,
-                    drive=drive,
-                    seq={s: f.seq for s, f in frames.items()},
-                    filter_px=filt,
-                    predicted=not accepted,
-                    range_sigma_m=ctx.target.range_sigma(origin),
-                    unsure=unsure,
-                    rejected=rejected,
-                )
-            )
-            if unseen_since is not None and stamp - unseen_since > cfg.lost_grace_s:
-                ctx.rig.drive(0.0, 0.0)
-                ctx.command({f"{s}_focal_mm": ctx.search_focal for s in SIDES})
-                ctx.settle()
-                why = f"target lost: not measured for {stamp - unseen_since:.2f} s"
-                return back_to_search(ctx, why, f"{ctx.tracked} frames")
+            seen = self.observe(frames)
+            est = self.estimate(seen)
+            self.act(seen, est)
+            self.record(seen, est)
+            if self.lost(seen, est):
+                return self.give_up(seen)
         ctx.rig.drive(0.0, 0.0)
         return Transition(None, f"tracked {ctx.tracked} frames", f"{ctx.tracked} frames")
 
-    @staticmethod
-    def _follow(ctx: MissionContext, p_robot, range_keep: float, hold: bool):
-        """Body command (forward m/s, yaw rate rad/s left +): turn towards the target,
-        keep its ground range (forward 0 while `hold`), within the base's limits."""
-        cfg = ctx.cfg
-        az = azimuth_from_body(p_robot)
-        ymax = min(cfg.follow_max_yaw_rad_s, math.radians(ctx.spec.body.max_yaw_rate_deg_s))
-        yaw = float(np.clip(-cfg.follow_yaw_gain * az, -ymax, ymax))
-        if hold:
-            return 0.0, yaw
-        ground = math.hypot(p_robot[0], p_robot[1])
-        err = ground - range_keep
-        vmax = min(cfg.follow_max_speed_m_s, ctx.spec.body.max_forward_m_s)
-        fwd = cfg.follow_range_gain * err * max(math.cos(az), 0.0)
-        if ground < cfg.keep_min_range_m:  # too near: back off, whatever the heading
-            fwd = min(fwd, -vmax)
-        return float(np.clip(fwd, -vmax, vmax)), yaw
+    # -- observe ------------------------------------------------------------------------
+    def observe(self, frames: dict[str, Frame]) -> Sighting:
+        """The trackers' (or fresh detections') centres, noted on the telemetry, and one
+        eye's own range where it alone sees the target."""
+        seen = self.trackers.look(frames)
+        for s, uv in seen.centres.items():
+            self.ctx.note_pixel(frames[s], uv)
+        seen.mono_range_m = self._mono_range(seen)
+        return seen
+
+    def _mono_range(self, seen: Sighting) -> float | None:
+        """One eye measures and the estimate has no stereo fix since it (re)started: the
+        range (m) from that eye's detection (its known size or the ground plane); None
+        otherwise. With a stereo fix, the ray alone keeps the estimate's range. (One eye's
+        ray at the filter's own range carries no range, and the filter's velocity along the
+        ray then feeds on itself: a target half behind a box ran its range from 8 m to
+        0.1 m in three frames.)"""
+        if len(seen.centres) != 1 or self.ctx.target.ranged_by_stereo:
+            return None
+        s = next(iter(seen.centres))
+        d = self.ctx.perception.detect(seen.frames[s])
+        if d.detected and d.range_mono_m is not None and math.isfinite(d.range_mono_m):
+            return float(d.range_mono_m)
+        return None
+
+    # -- estimate -----------------------------------------------------------------------
+    def estimate(self, seen: Sighting) -> FrameEstimate:
+        """Fuse this frame's measurement into the target estimate (predict without one),
+        restarting it on believable fresh detections it rejects; the trackers restart when
+        it keeps rejecting what they hold."""
+        ctx, target = self.ctx, self.ctx.target
+        meas = ctx.measure(seen.frames, seen.centres, seen.bearings, seen.mono_range_m)
+        up = target.fuse(meas, seen.stamp_s)
+        if up is None:
+            target.predict_to(seen.stamp_s)
+        elif not up.accepted and seen.only_fresh:
+            up = self._believe_fresh(seen, meas, up)
+        if up is not None and not up.accepted and target.keeps_rejecting():
+            self.trackers.restart()
+            ctx.event(
+                "outlier",
+                f"{target.rejected_in_row} measurements in a row rejected "
+                f"({up.distance_sigma:.1f} sigma): trackers restart",
+            )
+        origin = eyes_origin_world(seen.frames)
+        return FrameEstimate(
+            update=up,
+            position_world_m=target.position,
+            origin_world_m=origin,
+            range_m=float(np.linalg.norm(target.position - origin)),
+            range_sigma_m=target.range_sigma(origin),
+            unsure=target.unsure(origin),
+        )
+
+    def _believe_fresh(
+        self, seen: Sighting, meas: Measurement, rejected: FilterUpdate
+    ) -> FilterUpdate:
+        """Fresh detections the estimate rejects: the target manoeuvred beyond what the
+        motion model expects, and the detections are believed where they are believable
+        (`TargetEstimate.restart_if_believable`). One eye's carries its own range only
+        where that eye is the last one working and its detection gave a range: while the
+        other eye works and sees nothing, the target is going behind something."""
+        ctx = self.ctx
+        own_range = seen.mono_range_m is not None and len(ctx.eyes.alive) == 1
+        up = ctx.target.restart_if_believable(meas, seen.stamp_s, ctx.now(), own_range)
+        if up is None:
+            return rejected
+        ctx.event(
+            "filter_reset",
+            f"fresh detection rejected at {rejected.distance_sigma:.1f} sigma: "
+            "the filter restarts on it",
+        )
+        return up
+
+    # -- act ----------------------------------------------------------------------------
+    def act(self, seen: Sighting, est: FrameEstimate) -> None:
+        """With `follow`, the body follows the target; the eyes aim where the estimate
+        puts it at the next exposure."""
+        if self.ctx.cfg.follow:
+            self.follow(seen, est)
+        self.aim_ahead()
+
+    def follow(self, seen: Sighting, est: FrameEstimate) -> None:
+        """Drive the body after the target (`follow_command`), holding the range while the
+        estimate is unsure or predicted."""
+        p_now = world_to_robot(seen.first.T_world_robot, est.position_world_m)
+        hold = est.unsure or not est.accepted
+        self.drive = follow_command(self.ctx, p_now, self.range_keep_m, hold)
+        self.ctx.rig.drive(*self.drive)
+
+    def aim_ahead(self) -> None:
+        """Aim both eyes where the estimate predicts the target one frame period ahead,
+        seen from where the body will be then."""
+        ctx = self.ctx
+        ahead = ctx.now() + ctx.period_s
+        T_next = predict_pose(ctx.rig.pose(), self.drive[0], self.drive[1], ctx.period_s)
+        p_next = world_to_robot(T_next, ctx.target.position_at(ahead))
+        ctx.command(ctx.kin.aim_targets(p_next))
+
+    # -- record -------------------------------------------------------------------------
+    def record(self, seen: Sighting, est: FrameEstimate) -> None:
+        """Count the frame and log its TrackRecord."""
+        self.ctx.tracked += 1
+        self.ctx.log.track.append(
+            TrackRecord(
+                stamp_s=seen.stamp_s,
+                center_px=seen.centres,
+                rho=seen.rho,
+                lost={s: s not in seen.centres for s in SIDES},
+                position_world_m=tuple(float(v) for v in est.position_world_m),
+                range_m=est.range_m,
+                drive=self.drive,
+                seq={s: f.seq for s, f in seen.frames.items()},
+                filter_px=seen.filter_px,
+                predicted=not est.accepted,
+                range_sigma_m=est.range_sigma_m,
+                unsure=est.unsure,
+                rejected=est.rejected,
+            )
+        )
+
+    # -- loss ---------------------------------------------------------------------------
+    def lost(self, seen: Sighting, est: FrameEstimate) -> bool:
+        """Whether the target has now gone unmeasured for longer than `lost_grace_s`."""
+        self.loss.note(est.accepted, seen.stamp_s)
+        return self.loss.lost(seen.stamp_s)
+
+    def give_up(self, seen: Sighting) -> Transition:
+        """The target is lost: stop the body, lenses back to short focus, search again."""
+        ctx = self.ctx
+        ctx.rig.drive(0.0, 0.0)
+        ctx.command({f"{s}_focal_mm": ctx.search_focal for s in SIDES})
+        ctx.settle()
+        why = f"target lost: not measured for {seen.stamp_s - self.loss.unseen_since_s:.2f} s"
+        return back_to_search(ctx, why, f"{ctx.tracked} frames")
+
+
+def follow_command(
+    ctx: MissionContext, p_robot: np.ndarray, range_keep_m: float, hold: bool
+) -> tuple[float, float]:
+    """Body command (forward m/s, yaw rate rad/s left +) towards the target at robot-frame
+    point `p_robot` (m): turn towards it, keep its ground range at `range_keep_m` (forward
+    0 while `hold`; backing off whatever the heading when nearer than keep_min_range_m),
+    within the config's and the base's limits."""
+    cfg = ctx.cfg
+    az = azimuth_from_body(p_robot)
+    ymax = min(cfg.follow_max_yaw_rad_s, math.radians(ctx.spec.body.max_yaw_rate_deg_s))
+    yaw = float(np.clip(-cfg.follow_yaw_gain * az, -ymax, ymax))
+    if hold:
+        return 0.0, yaw
+    ground = math.hypot(p_robot[0], p_robot[1])
+    err = ground - range_keep_m
+    vmax = min(cfg.follow_max_speed_m_s, ctx.spec.body.max_forward_m_s)
+    fwd = cfg.follow_range_gain * err * max(math.cos(az), 0.0)
+    if ground < cfg.keep_min_range_m:  # too near: back off, whatever the heading
+        fwd = min(fwd, -vmax)
+    return float(np.clip(fwd, -vmax, vmax)), yaw
