@@ -12,10 +12,18 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from control.aiming import azimuth_from_body, turn_body, world_to_robot
 from control.mission.context import MissionContext
 from control.mission.state_machine import Transition, back_to_search
 from control.mission_log import AlignmentRecord
+
+
+def _target_in_body(ctx: MissionContext) -> np.ndarray:
+    """The target estimate's position (at its latest stamp) in the robot frame (m,
+    REP-103) of the body's pose estimate now."""
+    return world_to_robot(ctx.rig.pose(), ctx.target.position)
 
 
 class Align:
@@ -28,7 +36,7 @@ class Align:
         stereo_range = None
         joints: dict[str, float] = {}
         for attempt in range(cfg.align_attempts):
-            rest = azimuth_from_body(world_to_robot(ctx.rig.pose(), ctx.target.position))
+            rest = azimuth_from_body(_target_in_body(ctx))
             if attempt == 0 or abs(rest) > cfg.align_tolerance_rad:
                 rate, d = turn_body(ctx.rig, rest, cfg.turn_rate_rad_s)
                 yaw_rate = rate if attempt == 0 else yaw_rate
@@ -40,7 +48,7 @@ class Align:
             check_seq = {s: f.seq for s, f in frames.items()}
             both = len([d for d in dets.values() if d.detected]) == 2
             stereo_range = ctx.range_m() if both and up is not None else None
-            rest = azimuth_from_body(world_to_robot(ctx.rig.pose(), ctx.target.position))
+            rest = azimuth_from_body(_target_in_body(ctx))
             if stereo_range is not None and abs(rest) <= cfg.align_tolerance_rad:
                 break
         ctx.log.alignments.append(
@@ -51,9 +59,7 @@ class Align:
                 joints=dict(joints, neck_pan_rad=0.0),
                 check_stamp_s=stamp,
                 stereo_range_m=stereo_range,
-                position_robot_m=tuple(
-                    float(v) for v in world_to_robot(ctx.rig.pose(), ctx.target.position)
-                ),
+                position_robot_m=tuple(float(v) for v in _target_in_body(ctx)),
                 check_seq=check_seq,
             )
         )
