@@ -203,3 +203,27 @@ def test_predict_to_moves_the_filter_clock_forward_only():
     assert est.position[0] == pytest.approx(5.2) and est.filter.t == 1.0
     est.predict_to(0.5)  # backwards: nothing
     assert est.position[0] == pytest.approx(5.2) and est.filter.t == 1.0
+
+
+def test_a_later_measurement_is_weighed_by_the_predicted_covariance():
+    # start at the origin with 0.1 m 1-sigma (velocity prior 0.5 m/s, vertical 1e-3 m/s),
+    # white acceleration 0.6 m/s^2; a 0.1 m-sigma measurement 0.2 s later, 0.3 m ahead
+    # and 0.1 m up. Predicted: P_xx = 0.1^2 + dt^2 0.5^2 + q^2 dt^4 / 4 = 0.020144,
+    # P_vx = dt 0.5^2 + q^2 dt^3 / 2 = 0.05144; vertically no process noise,
+    # P_zz = 0.1^2 + dt^2 1e-6. Gains P / (P + 0.1^2).
+    est = TargetEstimate(accel_sigma_m_s2=0.6, gate_sigma=10.0)
+    est.fuse(meas((0.0, 0.0, 0.0), 0.1), 0.0)
+    dt, q2 = 0.2, 0.6**2
+    p_xx = 0.01 + dt**2 * 0.25 + q2 * dt**4 / 4
+    p_vx = dt * 0.25 + q2 * dt**3 / 2
+    p_zz = 0.01 + dt**2 * 1e-6
+    up = est.fuse(meas((0.3, 0.0, 0.1), 0.1), dt)
+    assert up.accepted
+    assert up.distance_sigma == pytest.approx(
+        math.hypot(0.3 / math.sqrt(p_xx + 0.01), 0.1 / math.sqrt(p_zz + 0.01))
+    )
+    assert est.position[0] == pytest.approx(0.3 * p_xx / (p_xx + 0.01))
+    assert est.position[2] == pytest.approx(0.1 * p_zz / (p_zz + 0.01))
+    assert est.filter.velocity[0] == pytest.approx(0.3 * p_vx / (p_xx + 0.01))
+    assert est.filter.velocity[2] == 0.0  # the target rolls on the ground
+    assert est.last_seen_s == dt
