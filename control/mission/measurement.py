@@ -146,10 +146,10 @@ def measure(
     mono_range_m: float | None = None,
 ) -> Measurement | None:
     """The measurement the eyes' pixels `uv` (px) and `bearings` give: stereo when both
-    see the target, else one eye's ray at `mono_range_m` (m; default: the estimate's range
-    from that eye, when there is an estimate). None when no eye sees it, or when one eye
-    alone does and there is neither a range nor an estimate. `sigma_px`: a centre's pixel
-    noise."""
+    see the target and their rays meet in front, else the first seeing eye's ray (left
+    before right) at `mono_range_m` (m; default: the estimate's range from that eye). None
+    when no eye sees it, or when the ray has neither a range nor an estimate to take one
+    from. `sigma_px`: a centre's pixel noise."""
     seen = [s for s in SIDES if s in uv and s in frames]
     if not seen:
         return None

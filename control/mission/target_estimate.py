@@ -131,6 +131,8 @@ class TargetEstimate:
         gate accepts or rejects it. None for no measurement."""
         if meas is None:
             return None
+        # the first stereo fix replaces a start along one eye's ray (one eye's monocular
+        # range, from the target's size or the ground plane, is looser than triangulation)
         reset = reset or (meas.kind == "stereo" and not self.ranged_by_stereo)
         if meas.kind == "stereo":
             self.source = "stereo"

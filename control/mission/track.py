@@ -30,6 +30,7 @@ from control.mission.context import MissionContext
 from control.mission.measurement import Measurement, eyes_origin_world
 from control.mission.range_filter import FilterUpdate
 from control.mission.state_machine import Transition, back_to_search
+from control.mission.target_estimate import TargetEstimate
 from control.mission.trackers import Sighting, Trackers
 from control.mission_log import TrackRecord
 from hw.interface import Frame
@@ -48,6 +49,20 @@ class FrameEstimate:
     range_m: float
     range_sigma_m: float
     unsure: bool
+
+    @classmethod
+    def of(
+        cls, target: TargetEstimate, update: FilterUpdate | None, origin_world_m: np.ndarray
+    ) -> FrameEstimate:
+        """The estimate `target` holds after `update`, seen from `origin_world_m`."""
+        return cls(
+            update=update,
+            position_world_m=target.position,
+            origin_world_m=origin_world_m,
+            range_m=float(np.linalg.norm(target.position - origin_world_m)),
+            range_sigma_m=target.range_sigma(origin_world_m),
+            unsure=target.unsure(origin_world_m),
+        )
 
     @property
     def accepted(self) -> bool:
@@ -147,9 +162,15 @@ class TrackingRun:
 
     # -- estimate -----------------------------------------------------------------------
     def estimate(self, seen: Sighting) -> FrameEstimate:
-        """Fuse this frame's measurement into the target estimate (predict without one),
-        restarting it on believable fresh detections it rejects; the trackers restart when
-        it keeps rejecting what they hold."""
+        """Fuse this frame's measurement into the target estimate; the trackers restart
+        when it keeps rejecting what they hold."""
+        up = self._fuse(seen)
+        self._restart_distrusted_trackers(up)
+        return FrameEstimate.of(self.ctx.target, up, eyes_origin_world(seen.frames))
+
+    def _fuse(self, seen: Sighting) -> FilterUpdate | None:
+        """The measurement fused (None: no eye measured, the estimate only predicted),
+        the estimate restarted on believable fresh detections it rejects."""
         ctx, target = self.ctx, self.ctx.target
         meas = ctx.measure(seen.frames, seen.centres, seen.bearings, seen.mono_range_m)
         up = target.fuse(meas, seen.stamp_s)
@@ -157,21 +178,19 @@ class TrackingRun:
             target.predict_to(seen.stamp_s)
         elif not up.accepted and seen.only_fresh:
             up = self._believe_fresh(seen, meas, up)
-        if up is not None and not up.accepted and target.keeps_rejecting():
-            self.trackers.restart()
-            ctx.event(
-                "outlier",
-                f"{target.rejected_in_row} measurements in a row rejected "
-                f"({up.distance_sigma:.1f} sigma): trackers restart",
-            )
-        origin = eyes_origin_world(seen.frames)
-        return FrameEstimate(
-            update=up,
-            position_world_m=target.position,
-            origin_world_m=origin,
-            range_m=float(np.linalg.norm(target.position - origin)),
-            range_sigma_m=target.range_sigma(origin),
-            unsure=target.unsure(origin),
+        return up
+
+    def _restart_distrusted_trackers(self, up: FilterUpdate | None) -> None:
+        """This frame's measurement rejected, one too many in a row (`keeps_rejecting`):
+        the trackers hold something the estimate does not believe, and look afresh."""
+        target = self.ctx.target
+        if up is None or up.accepted or not target.keeps_rejecting():
+            return
+        self.trackers.restart()
+        self.ctx.event(
+            "outlier",
+            f"{target.rejected_in_row} measurements in a row rejected "
+            f"({up.distance_sigma:.1f} sigma): trackers restart",
         )
 
     def _believe_fresh(
