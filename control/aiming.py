@@ -89,8 +89,8 @@ def turn_body(
         est = rig.pose_estimate()
         raw = _yaw(est.T_world_robot)
         if est.stamp_s > last_stamp:  # a new odometry reading: is the body turning?
-            rate = abs(_wrap(raw - last_raw)) / (est.stamp_s - last_stamp)
-            moving = rate > STOPPED_RATE_RAD_S
+            turning = abs(_wrap(raw - last_raw)) / (est.stamp_s - last_stamp)
+            moving = turning > STOPPED_RATE_RAD_S
             last_stamp, last_raw = est.stamp_s, raw
         # a hardware rig's odometry is polled (tens of ms old): add the turn the commands
         # sent since its stamp will have made, so the loop does not overshoot (zero for a

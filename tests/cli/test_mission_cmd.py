@@ -179,7 +179,7 @@ def test_fixed_mode_and_a_failing_eye(capsys, tmp_path):
     ("argv", "msg"),
     [
         (["--frames", "0"], "--frames must be >= 1"),
-        (["--target-xyz", "1,2"], "--target-xyz takes two or three"),
+        (["--target-xyz", "1"], "--target-xyz takes two or three"),
         (["--target-speed-m-s", "9"], "--target-speed-m-s must be in"),
         (["--scene", "moon"], "moon"),
         (["--roi-deg", "5"], "--roi-deg must be WIDTHxHEIGHT"),
@@ -286,11 +286,11 @@ def test_target_path_file_moves_the_target(capsys, tmp_path):
 
 
 #: the realistic default mission's body heading error after alignment: measured
-#: -0.84 / -0.97 deg (sand / flat, seed 0) and at most 0.97 deg over seeds 0-3, always to
-#: the side the target moves (0.15 m/s across the view): the 0.5 deg alignment tolerance
-#: plus the check look's bearing error (`chameleon budget` all sources: 0.20 deg max) plus
-#: the target's motion during the look; the bound allows about 1.5x the largest
-REALISTIC_BODY_TOL_DEG = 1.5
+#: -0.28 / -0.36 deg (sand / flat, seed 0) and at most 0.37 deg over seeds 0-3 (the heading
+#: from the gyro-fused pose estimate); the bound allows about 2x the largest, and sits
+#: near what the budget predicts (the 0.5 deg alignment tolerance plus the check look's
+#: bearing error, `chameleon budget` all sources: 0.20 deg max)
+REALISTIC_BODY_TOL_DEG = 0.75
 #: frames predicted rather than measured: measured 0 of 90 on both scenes (seed 0); the
 #: mission grades itself degraded beyond 10 %
 REALISTIC_PREDICTED_MAX = 5

@@ -9,7 +9,7 @@ import pytest
 
 from tests.docs.schema_check import ROOT, SCHEMAS, validator
 
-NAMES = ("capture", "experiment", "budget", "validation")
+NAMES = ("capture", "experiment", "budget", "validation", "mission")
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -24,8 +24,7 @@ def test_schema_is_valid_and_documented(name):
 
 
 def test_every_schema_file_is_one_of_them():
-    assert sorted(p.name for p in SCHEMAS.glob("*.schema.json")) >= sorted(
-        f"{n}.schema.json" for n in NAMES
-    )
+    # each schema file is checked above (a new one must join NAMES), and each name has one
+    assert {p.name for p in SCHEMAS.glob("*.schema.json")} == {f"{n}.schema.json" for n in NAMES}
     for p in SCHEMAS.glob("*.schema.json"):
         json.loads(p.read_text())  # parses
