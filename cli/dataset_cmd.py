@@ -8,7 +8,9 @@ partly occluded) and the rig's joints and zooms (tracking-like or search-like). 
 DIR/manifest.json, DIR/samples/<id>/ (the capture layout of `chameleon render` plus
 instance and semantic masks, ROS camera_info and sample.json), DIR/coco.json and
 DIR/recording.json (so `synth.replay.ReplayRig` and `chameleon perceive DIR` read it), and
-with --mcap an MCAP file per sequence (synth.dataset.sequence_mcap) in DIR/mcap/.
+with --mcap an MCAP file per sequence (synth.dataset.sequence_mcap) in DIR/mcap/; with
+--normals, --flow and --bop surface normals, optical flow and the BOP layout
+(docs/formats/dataset-outputs.md).
 Samples appear whole or not at all; the same command finishes a killed run.
 """
 
@@ -81,6 +83,24 @@ def register(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="also write an MCAP file (ROS 2 messages, Foxglove opens it) per sequence of "
         "samples sharing a scene variant, into DIR/mcap/",
+    )
+    p.add_argument(
+        "--normals",
+        action="store_true",
+        help="also write each camera's surface normals (<camera>_normals.png: 16-bit, "
+        "camera optical frame; docs/formats/dataset-outputs.md)",
+    )
+    p.add_argument(
+        "--flow",
+        action="store_true",
+        help="also write forward and backward optical flow between consecutive samples "
+        "of a sequence (<camera>_flow_forward.flo, _backward.flo, Middlebury format)",
+    )
+    p.add_argument(
+        "--bop",
+        action="store_true",
+        help="also write the BOP layout (scene_gt.json, scene_camera.json, rgb, depth, "
+        "models) per sequence, into DIR/bop/",
     )
     p.add_argument("--force", action="store_true", help="replace a set made with another config")
     p.add_argument("--verify", metavar="DIR", default=None, help="check a set's checksums")
@@ -157,6 +177,9 @@ def build_job(args: argparse.Namespace):
         count=args.count,
         threads=threads,
         mcap=bool(args.mcap),
+        normals=bool(args.normals),
+        flow=bool(args.flow),
+        bop=bool(args.bop),
     )
     return job, executor
 

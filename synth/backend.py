@@ -22,6 +22,7 @@ class RenderView:
     want_depth: bool = False
     want_mask: bool = False
     want_instances: bool = False
+    want_normals: bool = False
 
 
 @dataclass
@@ -30,12 +31,15 @@ class RenderOutput:
     `depth_m` HxW float32 metres along the optical axis (z), inf where nothing was hit;
     `mask` HxW bool, the target's visible pixels; `instance_ids` HxW uint16, the
     `MeshPart.object_index` of the surface each pixel's centre sees (0 for the sky and for
-    parts left at INDEX_BACKGROUND). Extras are None unless asked for."""
+    parts left at INDEX_BACKGROUND); `normals_cam` HxWx3 float32, the unit surface normal
+    each pixel's centre sees in the camera's optical frame (OpenCV axes), zeros where
+    nothing was hit. Extras are None unless asked for."""
 
     radiance: np.ndarray
     depth_m: np.ndarray | None = None
     mask: np.ndarray | None = None
     instance_ids: np.ndarray | None = None
+    normals_cam: np.ndarray | None = None
 
 
 class Backend(ABC):

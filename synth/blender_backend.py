@@ -15,6 +15,10 @@ for pixel (tests/synth/test_blender_backend.py), whatever the sample count. With
 field on, that first ray may leave from anywhere on the aperture, so truth for a blurred
 (out of focus) target is that ray's view of it.
 
+Surface normals, when a view asks for them, are Cycles' Normal pass (world-frame shading
+normals, the materials' bump included, averaged over a pixel's samples like the radiance),
+turned into the camera's optical frame.
+
 Radiance is linear float RGB, 1.0 = a white Lambertian surface facing the full sun (no view
 transform, no dithering); `synth.sensor` makes the 8-bit image.
 
@@ -387,6 +391,8 @@ class BlenderBackend(Backend):
                 "session); make a new backend"
             )
         self._set_camera(view)
+        if view.want_normals:
+            self._enable_normal_pass()
         self.target_obj.matrix_world = mathutils.Matrix(np.asarray(view.T_world_target))
         if os.path.exists(self._exr_path):
             os.remove(self._exr_path)
@@ -408,7 +414,30 @@ class BlenderBackend(Backend):
                 out.mask = index == INDEX_TARGET
             if view.want_instances:
                 out.instance_ids = index.astype(np.uint16)
+        if view.want_normals:
+            out.normals_cam = self._normals_from(ch, view)
         return out
+
+    # --- surface normals (Cycles' Normal pass, turned on when first asked for) ---
+
+    def _enable_normal_pass(self) -> None:
+        """Add the Normal pass to the EXR (once: it then stays, as toggling a pass makes
+        Cycles sync the scene again)."""
+        vl = self.bscene.view_layers[self._layer]
+        if not vl.use_pass_normal:
+            vl.use_pass_normal = True
+
+    def _normals_from(self, ch: dict, view: RenderView) -> np.ndarray:
+        """HxWx3 float32 unit normals in the camera's optical frame from the Normal pass
+        (world frame: the shading normal, the materials' bump included), zeros where the
+        ray met no surface."""
+        from synth.surface_normals import world_to_camera_normals
+
+        lay = self._layer
+        n = np.stack([ch[f"{lay}.Normal.{c}"] for c in "XYZ"], axis=-1).astype(np.float32)
+        length = np.linalg.norm(n, axis=-1, keepdims=True)
+        n = np.where(length > 0.5, n / np.maximum(length, np.float32(1e-6)), np.float32(0.0))
+        return world_to_camera_normals(n, view.T_world_cam)
 
     def datablock_counts(self) -> dict[str, int]:
         """Number of each kind of Blender datablock (to check that frames add none)."""

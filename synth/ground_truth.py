@@ -59,10 +59,13 @@ class FrameTruth:
     intrinsics: Intrinsics | None = None
     T_robot_cam: np.ndarray | None = None
     instance_ids: np.ndarray | None = None
+    #: HxWx3 float32 unit surface normals in the camera's optical frame (zeros: none),
+    #: on the output pixel grid like depth (TruthRequest.normals)
+    normals_cam: np.ndarray | None = None
 
     def light(self) -> FrameTruth:
-        """The same truth without the mask, depth and instance images."""
-        return replace(self, mask=None, depth_m=None, instance_ids=None)
+        """The same truth without the mask, depth, instance and normal images."""
+        return replace(self, mask=None, depth_m=None, instance_ids=None, normals_cam=None)
 
 
 @dataclass(frozen=True)
@@ -75,10 +78,11 @@ class TruthRequest:
     mask: bool = False
     depth: bool = False
     instances: bool = False
+    normals: bool = False
 
     @property
     def any(self) -> bool:
-        return self.target or self.mask or self.depth or self.instances
+        return self.target or self.mask or self.depth or self.instances or self.normals
 
 
 def frame_key(frame_or_key: Frame | tuple[str, int]) -> tuple[str, int]:
@@ -101,7 +105,8 @@ class TruthStore:
 
     def put(self, key: tuple[str, int], truth: FrameTruth) -> None:
         self._store[key] = truth
-        if any(a is not None for a in (truth.mask, truth.depth_m, truth.instance_ids)):
+        images = (truth.mask, truth.depth_m, truth.instance_ids, truth.normals_cam)
+        if any(a is not None for a in images):
             self._with_images.append(key)
             while len(self._with_images) > self.max_images:
                 old = self._with_images.pop(0)

@@ -24,7 +24,12 @@ Outputs (see synth.backend.RenderOutput):
   resolved alphas would mix ids at edges, so there the target writes alpha 0 and all
   else 1, the mask is where at least half a pixel's samples are the target's, and
   instance ids are refused. Read back only when asked for;
-- depth: read back and linearised only when asked for.
+- depth: read back and linearised only when asked for;
+- surface normals (`RenderView.want_normals`): a second flat pass of a scene of their own,
+  built when first asked for, whose vertex colours are the world-frame shading normals
+  (synth.surface_normals.crease_split: smooth, but sharp across creases) as (n + 1) / 2
+  (the flat shader clamps to [0, 1]); read back, renormalised and turned into the
+  camera's optical frame. Costs a pass only when asked for.
 
 Anti-aliasing: llvmpipe's MSAA roughly doubles the frame time, so the fast path renders
 one sample per pixel and applies a small normalised reconstruction filter to the radiance
@@ -64,6 +69,7 @@ from synth.baked_lighting import (  # noqa: E402
 )
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart  # noqa: E402
 from synth.gl_conventions import T_world_glcam, gl_principal_point  # noqa: E402
+from synth.surface_normals import crease_split, world_to_camera_normals  # noqa: E402
 
 #: materials of ground parts: shaded by the heightfield, never used as mesh casters
 GROUND_MATERIALS = ("ground", "sand", "floor")
@@ -417,6 +423,8 @@ class PyrenderBackend(Backend):
         self._camera_node = self._pscene.add(self._camera, pose=np.eye(4))
         self._size: tuple[int, int] | None = None
         self._renderer: _Offscreen | None = None
+        #: the normal pass's scene, camera node and target node (built when first asked)
+        self._nscene: pyrender.Scene | None = None
 
     # -- target -----------------------------------------------------------------------
 
@@ -540,7 +548,67 @@ class PyrenderBackend(Backend):
             radiance = cv2.sepFilter2D(
                 radiance, -1, self._filter, self._filter, borderType=cv2.BORDER_REFLECT
             )
-        return RenderOutput(radiance=radiance, depth_m=depth, mask=mask, instance_ids=ids)
+        normals = self._render_normals(view) if view.want_normals else None
+        return RenderOutput(
+            radiance=radiance, depth_m=depth, mask=mask, instance_ids=ids, normals_cam=normals
+        )
+
+    # -- surface normals ----------------------------------------------------------------
+
+    def _build_normal_scene(self) -> None:
+        """The normal pass's scene: every static part merged, world-frame corner normals
+        as colours (n + 1) / 2, alpha 1 (the sky 0); the target's node and a camera."""
+        target = self._target
+        static = [p for p in self.scene.parts if p.static and p is not target]
+        pos, nrm = [], []
+        for p in static:
+            V, N = _world_geometry(p)
+            a, b = crease_split(V, p.faces, N)
+            pos.append(a)
+            nrm.append(b)
+        P, N = np.concatenate(pos), np.concatenate(nrm)
+        F = np.arange(len(P), dtype=np.int64).reshape(-1, 3)
+        ns = pyrender.Scene(bg_color=np.zeros(4), ambient_light=np.zeros(3))
+        ns.add(pyrender.Mesh([_primitive(P, F, (N + 1.0) * 0.5, 1.0)]))
+        self._ncamera = _CvIntrinsicsCamera(
+            fx=1.0, fy=1.0, cx=0.0, cy=0.0, znear=self._camera.znear, zfar=self._camera.zfar
+        )
+        self._ncamera_node = ns.add(self._ncamera, pose=np.eye(4))
+        self._ntarget_node = None
+        self._ntarget_R = None
+        self._nscene = ns
+
+    def _place_normal_target(self, T_world_target: np.ndarray) -> None:
+        T = np.asarray(T_world_target, float)
+        if self._ntarget_R is None or not np.allclose(T[:3, :3], self._ntarget_R, atol=1e-9):
+            if self._ntarget_node is not None:
+                self._nscene.remove_node(self._ntarget_node)
+            p = self._target
+            a, b = crease_split(p.vertices, p.faces, p.normals)
+            colours = (b @ T[:3, :3].T + 1.0) * 0.5  # world-frame normals
+            F = np.arange(len(a), dtype=np.int64).reshape(-1, 3)
+            self._ntarget_node = self._nscene.add(pyrender.Mesh([_primitive(a, F, colours, 1.0)]))
+            self._ntarget_R = T[:3, :3].copy()
+        self._nscene.set_pose(self._ntarget_node, T)
+
+    def _render_normals(self, view: RenderView) -> np.ndarray:
+        """HxWx3 float32 unit normals in the camera's optical frame, zeros on the sky."""
+        if self._nscene is None:
+            self._build_normal_scene()
+        K = view.intrinsics
+        self._ncamera.fx, self._ncamera.fy = float(K.fx), float(K.fy)
+        self._ncamera.cx, self._ncamera.cy = gl_principal_point(K.cx, K.cy)
+        self._nscene.set_pose(self._ncamera_node, T_world_glcam(view.T_world_cam))
+        self._place_normal_target(view.T_world_target)
+        gl = self._renderer._renderer
+        gl.read_depth, gl.read_alpha = False, True
+        flags = pyrender.RenderFlags.RGBA | pyrender.RenderFlags.FLAT
+        color, _ = self._renderer.render(self._nscene, flags)
+        n = color[..., :3] * np.float32(2.0) - np.float32(1.0)
+        length = np.linalg.norm(n, axis=-1, keepdims=True)
+        hit = (color[..., 3:] >= 0.5) & (length > 0.5)
+        n = np.where(hit, n / np.maximum(length, np.float32(1e-6)), np.float32(0.0))
+        return world_to_camera_normals(n, view.T_world_cam)
 
     def adopt_renderer(self, other: PyrenderBackend) -> None:
         """Take over `other`'s OpenGL context, shaders and framebuffers, so that one

@@ -547,6 +547,7 @@ class SimRig(Rig):
                 want.depth,
                 want.mask,
                 want.instances,
+                want_normals=want.normals,
             ),
             plan,
             supersample_mask=self._backend_name == "pyrender",
@@ -586,6 +587,7 @@ class SimRig(Rig):
                     intrinsics=intr_true,
                     T_robot_cam=T_robot_cam_true,
                     instance_ids=out.instance_ids if want.instances else None,
+                    normals_cam=out.normals_cam if want.normals else None,
                 ),
             )
         return Frame(

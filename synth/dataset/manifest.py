@@ -58,10 +58,15 @@ def _dumps(doc: Any) -> str:
 
 def job_identity(job: Job) -> dict[str, Any]:
     """What makes a set: everything of the job but its folder, count, threads and
-    whether it writes MCAP files (a set can gain them later)."""
+    whether it writes MCAP files and the BOP layout (a set can gain them later). The
+    per-sample extras (normals, flow) count where asked for only, so that a set made
+    before they existed keeps its fingerprint."""
     d = asdict(job)
-    for k in ("out", "count", "threads", "mcap"):
+    for k in ("out", "count", "threads", "mcap", "bop"):
         d.pop(k)
+    for k in ("normals", "flow"):
+        if not d[k]:
+            d.pop(k)
     d["scenes"] = list(d["scenes"])
     rig = job.rig
     d["rig_sha256"] = sha256_file(Path(rig)) if rig else None

@@ -80,3 +80,14 @@ def encode_png_gray16(img: np.ndarray) -> bytes:
     h, w = a.shape
     be = a.astype(">u2").view(np.uint8).reshape(h, 2 * w)  # PNG stores samples big-endian
     return _png(_sub_rows(be, 2), w, h, 16, 0, 1, zlib_ng.Z_DEFAULT_STRATEGY)
+
+
+def encode_png_rgb16(img: np.ndarray) -> bytes:
+    """PNG bytes of an HxWx3 uint16 image (16-bit truecolour, channels in R, G, B order:
+    e.g. surface normals, synth.dataset.normals), "Sub" filtered, deflate level 1."""
+    a = np.asarray(img)
+    if a.dtype != np.uint16 or a.ndim != 3 or a.shape[2] != 3 or 0 in a.shape:
+        raise ValueError(f"need an HxWx3 uint16 image, got {a.dtype} of shape {a.shape}")
+    h, w, _ = a.shape
+    be = a.astype(">u2").view(np.uint8).reshape(h, 6 * w)  # samples big-endian, R G B
+    return _png(_sub_rows(be, 6), w, h, 16, 2, 1, zlib_ng.Z_DEFAULT_STRATEGY)

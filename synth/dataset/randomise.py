@@ -100,7 +100,6 @@ def draw_variant(cfg: dict, scenes: list[str], seed: int, v: int) -> dict[str, A
                 )
         distractors.append(
             {
-                "name": f"distractor{k}",
                 "shape": sh,
                 "size_m": size,
                 "position_m": [d * math.cos(az), d * math.sin(az)],
@@ -124,6 +123,16 @@ def draw_variant(cfg: dict, scenes: list[str], seed: int, v: int) -> dict[str, A
         "target": target,
         "distractors": distractors,
     }
+
+
+def name_instances(base: SceneDef, variant: dict[str, Any]) -> dict[str, Any]:
+    """`variant` with each added distractor named as its instance is everywhere else (the
+    compiled part's name, in the legend, the masks' ids and sample.json's objects):
+    ``object<k>`` with k counting the scene's own objects first, then the added ones in
+    order (`variant_scene` appends them so)."""
+    n = len(base.objects)
+    named = [{"name": f"object{n + k}", **d} for k, d in enumerate(variant["distractors"])]
+    return {**variant, "distractors": named}
 
 
 def variant_scene(base: SceneDef, variant: dict[str, Any]) -> SceneDef:

@@ -60,12 +60,13 @@ def make_rig(job, spec, compiled, view, renderer: Backend):
     )
 
 
-def capture_sample(rig):
+def capture_sample(rig, normals: bool = False):
     """One stereo exposure of `rig` (a synth.sim_rig.SimRig not yet rendered with): (frames
     by camera as the rig reported them, truth by camera: synth.ground_truth.FrameTruth
-    with the target's truth, mask, depth and instance ids, all on the frame's pixels)."""
+    with the target's truth, mask, depth and instance ids, and with `normals` the
+    surface normals, all on the frame's pixels)."""
     from hw.spec import SIDES
     from synth.ground_truth import TruthRequest
 
-    request = TruthRequest(target=True, mask=True, depth=True, instances=True)
+    request = TruthRequest(target=True, mask=True, depth=True, instances=True, normals=normals)
     return rig.capture_truth(SIDES, request)

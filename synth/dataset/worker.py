@@ -55,6 +55,13 @@ class Job:
     threads: int = 0
     #: also write an MCAP file per sequence (synth.dataset.sequence_mcap) at the end
     mcap: bool = False
+    #: also write each camera's surface normals (``<camera>_normals.png``)
+    normals: bool = False
+    #: also write optical flow between consecutive samples of a sequence
+    #: (synth.dataset.flow: ``<camera>_flow_forward.flo`` and ``_backward``)
+    flow: bool = False
+    #: also write the BOP layout of every sequence (synth.dataset.bop) at the end
+    bop: bool = False
 
 
 def sha256_file(path: Path) -> str:
@@ -156,6 +163,8 @@ class SampleWorker:
         #: hashes)
         self.cpu_s = dict.fromkeys(CPU_PARTS, 0.0)
         self._png_cpu_s = 0.0
+        #: synth.dataset.flow.FlowInputs of the samples next to the one being made
+        self._flow_cache: dict[int, Any] = {}
 
     # -- the renderer session ----------------------------------------------------------
 
@@ -170,14 +179,16 @@ class SampleWorker:
     def _use_variant(self, v: int) -> None:
         from synth.backend import make_backend
         from synth.dataset.labels import label_parts
-        from synth.dataset.randomise import draw_variant, variant_scene
+        from synth.dataset.randomise import draw_variant, name_instances, variant_scene
         from synth.scene import compile_scene
 
         if v == self._variant_index:
             return
         job = self.job
         variant = draw_variant(job.config, list(job.scenes), job.seed, v)
-        sdef = variant_scene(self.scene_defs[variant["scene"]], variant)
+        base = self.scene_defs[variant["scene"]]
+        variant = name_instances(base, variant)
+        sdef = variant_scene(base, variant)
         compiled, legend = label_parts(compile_scene(sdef, variant["scene_seed"]))
         old = self._backend
         backend = make_backend(job.backend, compiled, **self._backend_options())
@@ -221,20 +232,107 @@ class SampleWorker:
             if on_done is not None:
                 on_done(r)
 
+        indices = list(indices)
+        wanted = set(indices)
+
+        def exists(i: int) -> bool:
+            return (self.out / "samples" / sample_id(i) / "sample.json").is_file()
+
         with ThreadPoolExecutor(1, thread_name_prefix="sample-commit") as pool:
+
+            def submit(encoded) -> None:
+                encoded = self._seal(encoded)
+                while len(pending) >= 2:
+                    finish(pending.pop(0))
+                pending.append(pool.submit(self._commit, encoded))
+
+            # with --flow a sample waits for its successor in the sequence (its forward
+            # flow needs that sample's pose and depth) when that one is made next
+            waiting = None
             try:
                 for i in indices:
-                    if (self.out / "samples" / sample_id(i) / "sample.json").is_file():
+                    if exists(i):
+                        if waiting is not None:
+                            submit(waiting)
+                            waiting = None
                         finish(_Done({"index": i, "skipped": True}))
                         continue
                     encoded = self._encode(self._render(i))
-                    while len(pending) >= 2:
-                        finish(pending.pop(0))
-                    pending.append(pool.submit(self._commit, encoded))
+                    if waiting is not None:
+                        submit(waiting)
+                        waiting = None
+                    nxt = i + 1
+                    if self.job.flow and self._same_sequence(i, nxt) and nxt in wanted:
+                        if not exists(nxt):
+                            waiting = encoded
+                            continue
+                    submit(encoded)
+                if waiting is not None:
+                    submit(waiting)
+                    waiting = None
             finally:
                 while pending:
                     finish(pending.pop(0))
         return results
+
+    # -- flow between the samples of a sequence (--flow) ---------------------------------
+
+    def _same_sequence(self, i: int, j: int) -> bool:
+        from synth.dataset.randomise import variant_of
+
+        return j >= 0 and variant_of(self.job.config, i) == variant_of(self.job.config, j)
+
+    def _flow_inputs(self, j: int):
+        """Sample j's synth.dataset.flow.FlowInputs: made this run, or read from disk, or
+        (a neighbour outside this run: beyond the set's count, say) rendered for it."""
+        from synth.dataset.flow import FlowInputs
+
+        hit = self._flow_cache.get(j)
+        if hit is not None:
+            return hit
+        sdir = self.out / "samples" / sample_id(j)
+        if (sdir / "sample.json").is_file():
+            got = FlowInputs.from_disk(j, sdir)
+        else:
+            blobs, _doc, arrays = self._files(self._render(j))
+            got = FlowInputs.from_blobs(j, blobs["capture.json"], *arrays)
+        self._flow_cache[j] = got
+        return got
+
+    def _flow_files(self, i: int) -> dict[str, bytes]:
+        """Sample i's flow files towards its neighbours in its sequence."""
+        from synth.dataset.flow import encode_flo, flow_between
+
+        here = self._flow_inputs(i)
+        out: dict[str, bytes] = {}
+        for name, j in (("forward", i + 1), ("backward", i - 1)):
+            if not self._same_sequence(i, j):
+                continue
+            there = self._flow_inputs(j)
+            for side in here.capture["cameras"]:
+                flow, visible = flow_between(here, there, side)
+                out[f"{side}_flow_{name}.flo"] = encode_flo(flow)
+                out[f"{side}_flow_{name}_visible.png"] = _png(visible.astype(np.uint8) * 255)
+        for k in [k for k in self._flow_cache if abs(k - i) > 1]:
+            del self._flow_cache[k]
+        return out
+
+    def _seal(self, e: dict[str, Any]) -> dict[str, Any]:
+        """Add the sample's flow files (with --flow) and its sample.json (the checksum of
+        every other file) to an encoded sample."""
+        t0, c0 = time.perf_counter(), time.thread_time()
+        blobs, doc = e["blobs"], e.pop("doc")
+        if self.job.flow:
+            blobs.update(self._flow_files(doc["index"]))
+        doc["files"] = {n: hashlib.sha256(b).hexdigest() for n, b in sorted(blobs.items())}
+        blobs["sample.json"] = (
+            json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n"
+        ).encode()
+        dt = time.perf_counter() - t0
+        self.timings["write_s"] += dt
+        self.cpu_s["write_rest"] += time.thread_time() - c0
+        e["summary"]["seconds"]["write"] += dt
+        return e
 
     def _render(self, i: int) -> dict[str, Any]:
         from synth.dataset.randomise import draw_view, variant_of
@@ -248,7 +346,7 @@ class SampleWorker:
         session = SessionBackend(self._backend)
         target_at = self._compiled.with_target_at(view.target_position_m)
         rig = make_rig(job, self.spec, target_at, view, session)
-        frames, truth = capture_sample(rig)
+        frames, truth = capture_sample(rig, normals=job.normals)
         ids = {side: t.instance_ids for side, t in truth.items()}
         t2, c2 = time.perf_counter(), time.thread_time()
         self.cpu_s["scene"] += c1 - c0
@@ -264,7 +362,7 @@ class SampleWorker:
             "truth": truth,
             "ids": ids,
             "variant": self._variant,
-            "compiled": self._compiled,
+            "compiled": target_at,
             "legend": self._legend,
             "seconds": {
                 "scene": t1 - t0,
@@ -276,7 +374,11 @@ class SampleWorker:
     def _encode(self, r: dict[str, Any]) -> dict[str, Any]:
         """The sample's files as bytes and its summary (the CPU part of writing)."""
         t0, c0 = time.perf_counter(), time.thread_time()
-        blobs, doc = self._files(r)
+        blobs, doc, arrays = self._files(r)
+        if self.job.flow:
+            from synth.dataset.flow import FlowInputs
+
+            self._flow_cache[r["i"]] = FlowInputs.from_blobs(r["i"], blobs["capture.json"], *arrays)
         dt = time.perf_counter() - t0
         self.timings["write_s"] += dt
         self.cpu_s["write_rest"] += time.thread_time() - c0 - self._png_cpu_s
@@ -288,20 +390,27 @@ class SampleWorker:
             "visible": {s: bool(t.target.visible) for s, t in r["truth"].items()},
             "seconds": {**r["seconds"], "write": dt},
         }
-        return {"sid": doc["id"], "blobs": blobs, "summary": summary}
+        return {"sid": doc["id"], "blobs": blobs, "doc": doc, "summary": summary}
 
     def _commit(self, e: dict[str, Any]) -> dict[str, Any]:
-        """Put an encoded sample on disk (background thread); its summary."""
+        """Put an encoded sample on disk (background thread); its summary. An encoded
+        sample not sealed yet (`_seal`) is sealed first."""
+        if "doc" in e:
+            e = self._seal(e)
         t0 = time.perf_counter()
         _commit_sample(self.out / "samples", e["sid"], e["blobs"])
         e["summary"]["seconds"]["commit"] = time.perf_counter() - t0
         return e["summary"]
 
-    def _files(self, r: dict[str, Any]) -> tuple[dict[str, bytes], dict]:
+    def _files(self, r: dict[str, Any]) -> tuple[dict[str, bytes], dict, tuple[dict, dict]]:
+        """The sample's files but sample.json, its document without "files" (`_seal`
+        adds both), and (depth millimetres, instance ids) by camera as written."""
         from synth.capture_io import capture_json, depth_to_png16, dumps_compact
         from synth.dataset.camera_info import camera_info_yaml
         from synth.dataset.coco import instance_annotations
         from synth.dataset.labels import semantic_from_instances
+        from synth.dataset.normals import normals_to_png16
+        from synth.dataset.objects import object_records
 
         job, variant, legend = self.job, r["variant"], r["legend"]
         i, view, frames, ids = r["i"], r["view"], r["frames"], r["ids"]
@@ -330,16 +439,24 @@ class SampleWorker:
             self._png_cpu_s += dt
             return data
 
+        depth_mm, instances = {}, {}
         for side, f in frames.items():
             ft = truth[side]
-            inst = ids[side].astype(np.uint8)
+            inst = instances[side] = ids[side].astype(np.uint8)
+            depth_mm[side] = depth_to_png16(ft.depth_m)
             blobs[f"{side}.png"] = png(f.image, "camera_png")
             blobs[f"{side}_mask.png"] = png(ft.mask.astype(np.uint8) * 255)
-            blobs[f"{side}_depth.png"] = png(depth_to_png16(ft.depth_m))
+            blobs[f"{side}_depth.png"] = png(depth_mm[side])
             blobs[f"{side}_instances.png"] = png(inst)
             blobs[f"{side}_semantic.png"] = png(semantic_from_instances(inst, legend))
+            # what a ROS user gets: the calibration the robot has (the nominal K at the
+            # zoom it reports), and beside it the K the image was rendered with
             info = camera_info_yaml(f.intrinsics, f"{side}_camera")
             blobs[f"{side}_camera_info.yaml"] = info.encode()
+            true_info = camera_info_yaml(ft.intrinsics, f"{side}_camera")
+            blobs[f"{side}_camera_info_true.yaml"] = true_info.encode()
+            if ft.normals_cam is not None:
+                blobs[f"{side}_normals.png"] = png(normals_to_png16(ft.normals_cam))
             annotations[side] = instance_annotations(ids[side], legend)
         blobs["capture.json"] = (dumps_compact(capture_json(frames, header, truth)) + "\n").encode()
         doc = {
@@ -351,13 +468,10 @@ class SampleWorker:
             "variant": variant,
             "view": view.to_json(),
             "legend": legend,
+            "objects": object_records(r["compiled"], legend),
             "annotations": annotations,
-            "files": {n: hashlib.sha256(b).hexdigest() for n, b in sorted(blobs.items())},
         }
-        blobs["sample.json"] = (
-            json.dumps(doc, separators=(",", ":"), allow_nan=False) + "\n"
-        ).encode()
-        return blobs, doc
+        return blobs, doc, (depth_mm, instances)
 
 
 def _png(img: np.ndarray) -> bytes:
@@ -365,10 +479,15 @@ def _png(img: np.ndarray) -> bytes:
     instance and semantic ids) or 16-bit depth (HxW uint16), each with the filter and
     deflate settings that suit it (synth.dataset.png_rgb: 3-7x faster than cv2.imencode
     on 640x480 labels and depth, 3.4x on camera frames, files as small or smaller)."""
-    from synth.dataset.png_rgb import encode_png_gray16, encode_png_labels8, encode_png_rgb8
+    from synth.dataset.png_rgb import (
+        encode_png_gray16,
+        encode_png_labels8,
+        encode_png_rgb8,
+        encode_png_rgb16,
+    )
 
     if img.ndim == 3:
-        return encode_png_rgb8(img)
+        return encode_png_rgb16(img) if img.dtype == np.uint16 else encode_png_rgb8(img)
     if img.dtype == np.uint16:
         return encode_png_gray16(img)
     return encode_png_labels8(img)

@@ -327,6 +327,16 @@ def apply_warp(plan: WarpPlan, src: RenderOutput, mask: np.ndarray | None = None
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=float("inf"),
         )
+    normals = None
+    if src.normals_cam is not None:  # nearest neighbour, as depth: one surface's normal
+        normals = cv2.remap(
+            np.ascontiguousarray(src.normals_cam, dtype=np.float32),
+            mx,
+            my,
+            cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0,
+        )
     ids = None
     if src.instance_ids is not None:
         src_ids = np.ascontiguousarray(src.instance_ids, dtype=np.uint16)
@@ -334,9 +344,13 @@ def apply_warp(plan: WarpPlan, src: RenderOutput, mask: np.ndarray | None = None
             src_ids, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0
         )
         if mask is not None:
-            _target_ids_on_mask(ids, depth, mask, src, mx, my)
+            _target_ids_on_mask(ids, depth, mask, src, mx, my, normals)
     return RenderOutput(
-        radiance=np.ascontiguousarray(radiance), depth_m=depth, mask=mask, instance_ids=ids
+        radiance=np.ascontiguousarray(radiance),
+        depth_m=depth,
+        mask=mask,
+        instance_ids=ids,
+        normals_cam=normals,
     )
 
 
@@ -362,13 +376,13 @@ _NEIGHBOURS = sorted(
 )
 
 
-def _target_ids_on_mask(ids, depth, mask, src: RenderOutput, mx, my) -> None:
+def _target_ids_on_mask(ids, depth, mask, src: RenderOutput, mx, my, normals=None) -> None:
     """Make `ids` (warped by nearest neighbour) say the target exactly where the warped
     `mask` (bilinear, half threshold: the finer edge) does, in place. At an edge pixel
     whose nearest source pixel disagrees with the mask, the nearest source pixel within
-    two that agrees gives the pixel its id and, with `depth`, its depth (so an id and its
-    depth always come from one surface); where none does (not seen), the target's id or
-    the sky's."""
+    two that agrees gives the pixel its id and, with `depth` and `normals`, its depth and
+    normal (so an id, its depth and its normal always come from one surface); where none
+    does (not seen), the target's id or the sky's."""
     ys, xs = np.nonzero((ids == INDEX_TARGET) != mask)
     if not len(ys):
         return
@@ -378,6 +392,7 @@ def _target_ids_on_mask(ids, depth, mask, src: RenderOutput, mx, my) -> None:
     sx, sy = np.rint(mx[ys, xs]).astype(np.intp), np.rint(my[ys, xs]).astype(np.intp)
     new_ids = np.where(want, INDEX_TARGET, 0).astype(np.uint16)
     new_depth = depth[ys, xs] if depth is not None else None
+    new_normals = normals[ys, xs] if normals is not None else None
     open_ = np.ones(len(ys), bool)
     for dx, dy in _NEIGHBOURS:
         px, py = np.clip(sx + dx, 0, w - 1), np.clip(sy + dy, 0, h - 1)
@@ -386,12 +401,16 @@ def _target_ids_on_mask(ids, depth, mask, src: RenderOutput, mx, my) -> None:
         new_ids[take] = cand[take]
         if new_depth is not None:
             new_depth[take] = src.depth_m[py[take], px[take]]
+        if new_normals is not None:
+            new_normals[take] = src.normals_cam[py[take], px[take]]
         open_ &= ~take
         if not open_.any():
             break
     ids[ys, xs] = new_ids
     if depth is not None:
         depth[ys, xs] = new_depth
+    if normals is not None:
+        normals[ys, xs] = new_normals
 
 
 def render_warped(
