@@ -4,11 +4,11 @@
 run cut short, "complete" after), "fingerprint" (sha256 of the job: config, scenes, seed,
 backend, preset, resolution, realism, rig file), "job", "config", "versions" (product and
 dependencies), "counts", "categories", "files": {"relative/path": "sha256 hex"} for every
-file of every sample plus coco.json, recording.json and the MCAP files
-(synth.dataset.sequence_mcap) (after a run cut short by Ctrl-C or
-an error: of its whole samples only)}. A run into a folder whose manifest has another
-fingerprint is refused (unless forced); the count is not in the fingerprint, so a set
-can be extended.
+file of every sample plus coco.json, recording.json, the MCAP files
+(synth.dataset.sequence_mcap) and the BOP layout (synth.dataset.bop) (after a run cut
+short by Ctrl-C or an error: of its whole samples only)}. A run into a folder whose
+manifest has another fingerprint is refused (unless forced); the count is not in the
+fingerprint, so a set can be extended.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from typing import Any
 
 from hw.atomic_io import write_text_atomic
 from hw.spec import RigSpec
+from synth.dataset.bop import BOP_DIR, finish_bop
 from synth.dataset.coco import coco_document
 from synth.dataset.labels import CATEGORIES
 from synth.dataset.sequence_mcap import MCAP_DIR, finish_sequences, is_sequence_name
@@ -190,6 +191,7 @@ def finalize(out: Path, job: Job) -> dict[str, Any]:
     write_text_atomic(out / "recording.json", _dumps(rec))
     spec = RigSpec.load(job.rig)
     files.update(finish_sequences(out, job.config, job.count, spec, write=job.mcap))
+    files.update(finish_bop(out, job.config, job.count, write=job.bop))
     files["coco.json"] = sha256_file(out / "coco.json")
     files["recording.json"] = sha256_file(out / "recording.json")
     counts = {
@@ -256,4 +258,9 @@ def verify(out: Path) -> list[str]:
             rel = f"{MCAP_DIR}/{p.name}/{f.name}"
             if rel not in files:
                 problems.append(f"{rel}: not in the manifest")
+    bdir = out / BOP_DIR
+    for f in sorted(bdir.rglob("*")) if bdir.is_dir() and man.get("status") == "complete" else ():
+        rel = str(f.relative_to(out))
+        if f.is_file() and rel not in files:
+            problems.append(f"{rel}: not in the manifest")
     return problems

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from synth.dataset.bop import BOP_DIR
 from synth.dataset.manifest import (
     differences,
     finalize,
@@ -69,6 +70,7 @@ def prepare(out: Path, job: Job, force: bool) -> set[int]:
             )
         shutil.rmtree(out / "samples", ignore_errors=True)
         shutil.rmtree(out / MCAP_DIR, ignore_errors=True)
+        shutil.rmtree(out / BOP_DIR, ignore_errors=True)
         for name in _SET_FILES:
             (out / name).unlink(missing_ok=True)
     out.mkdir(parents=True, exist_ok=True)

@@ -208,3 +208,23 @@ def test_first_and_last_of_a_sequence_lack_the_flow_beyond_it(outputs_set):
     assert "left_flow_backward.flo" not in names(0) and "left_flow_forward.flo" in names(0)
     assert "left_flow_forward.flo" not in names(1) and "left_flow_backward.flo" in names(1)
     assert "left_flow_backward.flo" not in names(2) and "left_flow_forward.flo" in names(2)
+
+
+def test_flow_sets_made_in_pieces_are_the_one_shot_set(outputs_set, tmp_path):
+    """Sample 2's forward flow needs sample 3, beyond a set of 3 (rendered for it, not
+    kept): extending that set to 4, and remaking a deleted sample between two on disk
+    (its flow read from their files), give the one-shot set's bytes."""
+    out = tmp_path / "pieces"
+    args = [*ARGS, "--realism", "realistic", "--config", str(_cfg(tmp_path)), "--flow"]
+    assert main([*args, "--count", "3", "--out", str(out)]) == 0
+    assert main([*args, "--count", "4", "--out", str(out)]) == 0
+    for sub in ("000001",):
+        for p in (out / "samples" / sub).iterdir():
+            p.unlink()
+        (out / "samples" / sub).rmdir()
+    assert main([*args, "--count", "4", "--out", str(out)]) == 0
+    for i in range(4):
+        sdir = outputs_set / "samples" / f"{i:06d}"
+        for p in sdir.iterdir():
+            assert (out / "samples" / sdir.name / p.name).read_bytes() == p.read_bytes(), p
+    assert main(["dataset", "--verify", str(out)]) == 0
