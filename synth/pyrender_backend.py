@@ -69,7 +69,7 @@ from synth.baked_lighting import (  # noqa: E402
 )
 from synth.compiled import INDEX_TARGET, CompiledScene, MeshPart  # noqa: E402
 from synth.gl_conventions import T_world_glcam, gl_principal_point  # noqa: E402
-from synth.surface_normals import crease_split, world_to_camera_normals  # noqa: E402
+from synth.surface_normals import crease_split  # noqa: E402
 
 #: materials of ground parts: shaded by the heightfield, never used as mesh casters
 GROUND_MATERIALS = ("ground", "sand", "floor")
@@ -604,11 +604,16 @@ class PyrenderBackend(Backend):
         gl.read_depth, gl.read_alpha = False, True
         flags = pyrender.RenderFlags.RGBA | pyrender.RenderFlags.FLAT
         color, _ = self._renderer.render(self._nscene, flags)
-        n = color[..., :3] * np.float32(2.0) - np.float32(1.0)
-        length = np.linalg.norm(n, axis=-1, keepdims=True)
-        hit = (color[..., 3:] >= 0.5) & (length > 0.5)
-        n = np.where(hit, n / np.maximum(length, np.float32(1e-6)), np.float32(0.0))
-        return world_to_camera_normals(n, view.T_world_cam)
+        # n_cam = R^T (2 c - 1) where alpha is 1; on the sky c and alpha are 0, so the
+        # alpha column of one 3x4 transform gives -R^T 1 on surfaces and zero elsewhere
+        R = np.asarray(view.T_world_cam, float)[:3, :3]
+        M = np.concatenate([2.0 * R.T, -R.T.sum(axis=1, keepdims=True)], axis=1)
+        n = cv2.transform(color, M.astype(np.float32))
+        # renormalise (interpolated and half-float colours are a hair short of unit)
+        length = cv2.sqrt(cv2.transform(cv2.multiply(n, n), np.ones((1, 3), np.float32)))
+        np.maximum(length, np.float32(1e-6), out=length)
+        n /= length[..., None]
+        return n
 
     def adopt_renderer(self, other: PyrenderBackend) -> None:
         """Take over `other`'s OpenGL context, shaders and framebuffers, so that one

@@ -92,56 +92,77 @@ def camera_intrinsics(cam: dict) -> Intrinsics:
     )
 
 
-def _project(points_cam: np.ndarray, intr: Intrinsics) -> np.ndarray:
-    from synth.truth import project_distorted
-
-    return project_distorted(points_cam, intr)
+def _distort(x: np.ndarray, y: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels of normalised coordinates (x, y) through OpenCV's plumb_bob model (k1, k2,
+    p1, p2, k3), the model synth.truth.project_distorted and cv2.projectPoints use."""
+    k1, k2, p1, p2, k3 = (float(v) for v in intr.dist)
+    fx, fy, cx, cy = intr.fx, intr.fy, intr.cx, intr.cy
+    if not (k1 or k2 or p1 or p2 or k3):
+        return fx * x + cx, fy * y + cy
+    x2, y2 = x * x, y * y
+    r2 = x2 + y2
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    if p1 or p2:
+        xy2 = 2.0 * x * y
+        xd = x * radial + p1 * xy2 + p2 * (r2 + 2.0 * x2)
+        yd = y * radial + p1 * (r2 + 2.0 * y2) + p2 * xy2
+    else:  # the simulator's lenses: radial only
+        xd, yd = x * radial, y * radial
+    return fx * xd + cx, fy * yd + cy
 
 
 def flow_between(a: FlowInputs, b: FlowInputs, side: str) -> tuple[np.ndarray, np.ndarray]:
     """(flow HxWx2 float32 px, UNKNOWN_FLOW where none; visible HxW bool) of camera `side`
     from sample `a` to sample `b` (see the module)."""
-    from synth.realism.warp import undistort_normalised
+    import cv2
+
+    from synth.realism.warp import _RAYS  # undistort_normalised, cached by intrinsics
 
     ca, cb = a.capture["cameras"][side], b.capture["cameras"][side]
     ia, ib = camera_intrinsics(ca), camera_intrinsics(cb)
     d = a.depth_mm[side]
-    h, w = d.shape
-    flow = np.full((h, w, 2), UNKNOWN_FLOW, np.float32)
-    visible = np.zeros((h, w), bool)
     ok = (d != _NO_DEPTH) & (d != _FAR)
-    if not ok.any():
-        return flow, visible
-    xu, yu = undistort_normalised(ia)
-    vs, us = np.nonzero(ok)
-    z = d[vs, us].astype(np.float64) / 1000.0
-    p_cam = np.stack([xu[vs, us] * z, yu[vs, us] * z, z], axis=1)
+    xu, yu = _RAYS.get(ia)
+    # float64 throughout: points just in front of camera b magnify any rounding
+    # (float32 put one 0.15 px off)
+    z = d.astype(np.float64)
+    z *= 1e-3
+    p_a = np.empty((*d.shape, 3))  # camera a's frame, m
+    np.multiply(xu, z, out=p_a[..., 0])
+    np.multiply(yu, z, out=p_a[..., 1])
+    p_a[..., 2] = z
     Ta, Tb = np.asarray(ca["T_world_cam"], float), np.asarray(cb["T_world_cam"], float)
-    p_world = p_cam @ Ta[:3, :3].T + Ta[:3, 3]
-    moved = a.instances[side][vs, us] == INDEX_TARGET
-    if moved.any():
+    T_b_a = np.linalg.inv(Tb) @ Ta
+    q = cv2.transform(p_a, T_b_a[:3, :])  # camera b's frame, m
+    moved = ok & (a.instances[side] == INDEX_TARGET)
+    if moved.any():  # the target's translation from a to b, in camera b's frame
         shift = np.asarray(b.capture["target"]["position_world_m"], float) - np.asarray(
             a.capture["target"]["position_world_m"], float
         )
-        p_world[moved] += shift
-    q = (p_world - Tb[:3, 3]) @ Tb[:3, :3]  # R^T (p - t) for each row
-    front = q[:, 2] > 1e-6
-    uv = np.full((len(q), 2), np.nan)
-    uv[front] = _project(q[front], ib)
-    du, dv = uv[:, 0] - us, uv[:, 1] - vs
+        q[moved] += Tb[:3, :3].T @ shift
+    zb = q[..., 2]
+    front = ok & (zb > 1e-6)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v = _distort(q[..., 0] / zb, q[..., 1] / zb, ib)
+    h, w = d.shape
+    du = u - np.arange(w)[None, :]
+    dv = v - np.arange(h)[:, None]
     good = front & np.isfinite(du) & np.isfinite(dv)
-    flow[vs[good], us[good], 0] = du[good]
-    flow[vs[good], us[good], 1] = dv[good]
+    flow = np.full((h, w, 2), UNKNOWN_FLOW, np.float32)
+    flow[good, 0] = du[good]
+    flow[good, 1] = dv[good]
     # seen in b: inside it, and b's depth at the nearest pixel is the point's
-    ub, vb = np.rint(uv[:, 0]), np.rint(uv[:, 1])
-    inside = good & (ub >= 0) & (ub < ib.width) & (vb >= 0) & (vb < ib.height)
-    db = b.depth_mm[side]
-    k = np.flatnonzero(inside)
-    zb = db[vb[k].astype(np.intp), ub[k].astype(np.intp)].astype(np.float64) / 1000.0
-    has = (zb > 0) & (zb < _FAR / 1000.0)
-    close = np.abs(zb - q[k, 2]) <= VISIBLE_TOLERANCE * q[k, 2] + VISIBLE_TOLERANCE_M
-    seen = k[has & close]
-    visible[vs[seen], us[seen]] = True
+    visible = np.zeros((h, w), bool)
+    ys, xs = np.nonzero(good)
+    ub, vb = np.rint(u[ys, xs]), np.rint(v[ys, xs])
+    inside = (ub >= 0) & (ub < ib.width) & (vb >= 0) & (vb < ib.height)
+    ys, xs, ub, vb = ys[inside], xs[inside], ub[inside].astype(np.intp), vb[inside].astype(np.intp)
+    db = b.depth_mm[side][vb, ub]
+    zq = zb[ys, xs]
+    seen_z = db.astype(np.float64) * 1e-3
+    close = np.abs(seen_z - zq) <= VISIBLE_TOLERANCE * zq + VISIBLE_TOLERANCE_M
+    seen = (db != _NO_DEPTH) & (db != _FAR) & close
+    visible[ys[seen], xs[seen]] = True
     return flow, visible
 
 

@@ -24,13 +24,16 @@ _SCALE = 65535.0 / 2.0
 
 def normals_to_png16(normals_cam: np.ndarray) -> np.ndarray:
     """HxWx3 float unit normals (0, 0, 0 where none) -> HxWx3 uint16 (see the module)."""
-    n = np.asarray(normals_cam, np.float64)
-    none = ~np.any(n != 0.0, axis=-1) | ~np.all(np.isfinite(n), axis=-1)
-    q = np.rint((np.clip(n, -1.0, 1.0) + 1.0) * _SCALE)
+    n = np.asarray(normals_cam, np.float32)
+    none = (n[..., 0] == 0) & (n[..., 1] == 0) & (n[..., 2] == 0)
+    none |= ~np.isfinite(n).all(axis=-1)
+    q = np.clip(n, -1.0, 1.0)
+    q += np.float32(1.0)
+    q *= np.float32(_SCALE)
+    np.rint(q, out=q)
     q[none] = 0.0
-    out = q.astype(np.uint16)
     # a real normal never encodes as (0, 0, 0): that would need n = (-1, -1, -1)
-    return out
+    return q.astype(np.uint16)
 
 
 def png16_to_normals(png: np.ndarray, bgr: bool = False) -> np.ndarray:

@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from cli.main import main
+from synth.dataset.normals import png16_to_normals
 from synth.replay import ReplayRig
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -423,6 +424,7 @@ def test_blender_set_has_instance_masks(tmp_path):
     args = ["dataset", *ARGS, "--scene", "sand", "--backend", "blender", "--preset", "draft"]
     cfg = tmp_path / "c.toml"
     cfg.write_text("[rig]\ntracking_fraction = 1.0\n[rig.tracking]\noffset = [0.0, 0.2]\n")
+    args += ["--normals"]
     assert main([*args, "--count", "1", "--config", str(cfg), "--out", str(out)]) == 0
     sdir = out / "samples" / "000000"
     doc = json.loads((sdir / "sample.json").read_text())
@@ -432,4 +434,20 @@ def test_blender_set_has_instance_masks(tmp_path):
     assert np.array_equal(ids == 0, _png(sdir / "left_depth.png") == 0)
     seen = {e["category"] for e in doc["legend"] if (ids == e["id"]).any()}
     assert {"target", "terrain"} <= seen
+    # Cycles' normals: unit where a surface is seen (but a few edge pixels), none on the sky
+    n = png16_to_normals(_png(sdir / "left_normals.png"), bgr=True)
+    have = ~np.isnan(n[..., 0])
+    assert not have[ids == 0].any() and have[ids > 0].mean() > 0.99
+    assert np.allclose(np.linalg.norm(n[have], axis=-1), 1.0, atol=1e-3)
+    # the target's 3-D box, through cv2.projectPoints, holds its mask
+    cam = json.loads((sdir / "capture.json").read_text())["cameras"]["left"]
+    box = np.array(next(o for o in doc["objects"] if o["id"] == 1)["box"]["corners_world_m"])
+    T = np.linalg.inv(np.array(cam["T_world_cam"]))
+    uv, _ = cv2.projectPoints(box, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], np.array(cam["K"]), None)
+    hull = cv2.convexHull(uv.reshape(-1, 2).astype(np.float32))
+    v, u = np.nonzero(mask)
+    inside = [
+        cv2.pointPolygonTest(hull, (float(a), float(b)), True) for a, b in zip(u, v, strict=True)
+    ]
+    assert min(inside) > -1.0
     assert main(["dataset", "--verify", str(out)]) == 0

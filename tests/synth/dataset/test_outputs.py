@@ -188,8 +188,8 @@ def test_flow_matches_points_projected_in_both_frames(outputs_set):
             p[ids[v, u] == 1] += shift
             want = _project(p, cam_b) - np.stack([u, v], 1)
             err = np.linalg.norm(flow[v, u] - want, axis=1)
-            # measured: up to ~1e-3 px (cv2's iterative undistortion against the
-            # warp's inverse table, float32 storage)
+            # measured: median 5e-6 px, at most 0.009 px (cv2's iterative undistortion
+            # against the warp's inverse table, far off the image's centre)
             assert err.max() < 0.02, (a, b, side, err.max())
             # the target is in both views (tracking): its flow lands on it, and is seen
             if len(target):
