@@ -7,8 +7,13 @@ rewritten. Files of sample <id> (see the README's dataset section): the capture 
 `chameleon render` (``left.png``, ``right.png``, ``*_mask.png``, ``*_depth.png``,
 ``capture.json``), ``*_instances.png`` (8-bit instance ids, the legend in sample.json),
 ``*_semantic.png`` (8-bit category ids, synth.dataset.labels.CATEGORIES),
-``*_camera_info.yaml`` (ROS camera_info) and ``sample.json`` (what was drawn, the legend,
-COCO annotations per camera and the sha256 of every other file).
+``*_camera_info.yaml`` (ROS camera_info: the calibration the robot has, the nominal K at
+its reported zoom), ``*_camera_info_true.yaml`` (the K and lens the image was rendered
+with), with ``--normals`` ``*_normals.png`` (synth.dataset.normals), with ``--flow`` the
+optical flow towards the sequence's neighbours (synth.dataset.flow), and ``sample.json``
+(what was drawn, the legend, every object's pose and 3-D box (synth.dataset.objects),
+COCO annotations per camera and the sha256 of every other file). See
+docs/formats/dataset-outputs.md.
 """
 
 from __future__ import annotations

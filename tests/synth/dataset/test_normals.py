@@ -96,3 +96,29 @@ def test_blender_normals_are_the_plane_and_the_sphere():
     assert np.median(sphere) < 0.7 and np.percentile(sphere, 90) < 1.5
     surface = out.instance_ids > 0
     assert (~out.normals_cam[surface].any(axis=-1)).mean() < 0.01  # few edge pixels lack one
+
+
+def test_dataset_normals_follow_the_lens_and_warp_as_ids_do(tmp_path):
+    """`--normals` under the realistic profile (lens distortion, exposure warp): a normal
+    exactly where the instance image sees a surface, the flat floor's the world's +z in
+    the camera's true frame (capture.json's T_world_cam)."""
+    import json
+
+    import cv2
+
+    from cli.main import main
+
+    out = tmp_path / "n"
+    args = ["dataset", "--resolution", "320x240", "--seed", "2", "--scene", "flat"]
+    assert main([*args, "--count", "1", "--normals", "--out", str(out)]) == 0
+    sdir = out / "samples" / "000000"
+    cap = json.loads((sdir / "capture.json").read_text())
+    for side, cam in cap["cameras"].items():
+        assert any(cam["dist"])  # the realistic lens
+        n = png16_to_normals(cv2.imread(str(sdir / f"{side}_normals.png"), -1), bgr=True)
+        ids = cv2.imread(str(sdir / f"{side}_instances.png"), -1)
+        assert np.array_equal(~np.isnan(n[..., 0]), ids > 0)
+        R = np.array(cam["T_world_cam"])[:3, :3]
+        floor = n[ids == INDEX_TERRAIN]
+        err = _angles_deg(floor, R.T @ np.array([0.0, 0.0, 1.0]))
+        assert len(floor) > 1000 and err.max() < 0.1  # pyrender's 0.04 deg, and the PNG's step

@@ -228,3 +228,20 @@ def test_flow_sets_made_in_pieces_are_the_one_shot_set(outputs_set, tmp_path):
         for p in sdir.iterdir():
             assert (out / "samples" / sdir.name / p.name).read_bytes() == p.read_bytes(), p
     assert main(["dataset", "--verify", str(out)]) == 0
+
+
+def test_extras_are_the_same_bytes_from_two_workers(tmp_path):
+    """Normals, flow and the BOP layout depend on (seed, i) alone: two worker processes
+    make the serial set's bytes."""
+    cfg = _cfg(tmp_path)
+    args = [*ARGS, "--realism", "ideal", "--config", str(cfg), "--count", "4"]
+    args += ["--normals", "--flow", "--bop"]
+    assert main([*args, "--out", str(tmp_path / "serial")]) == 0
+    assert main([*args, "--workers", "2", "--out", str(tmp_path / "two")]) == 0
+
+    def files(d: Path) -> dict[str, bytes]:
+        return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+    one, two = files(tmp_path / "serial"), files(tmp_path / "two")
+    assert one.keys() == two.keys() and all(one[k] == two[k] for k in one)
+    assert any(k.endswith("_normals.png") for k in one) and any(k.startswith("bop/") for k in one)
