@@ -29,7 +29,8 @@ Outputs (see synth.backend.RenderOutput):
   built when first asked for, whose vertex colours are the world-frame shading normals
   (synth.surface_normals.crease_split: smooth, but sharp across creases) as (n + 1) / 2
   (the flat shader clamps to [0, 1]); read back, renormalised and turned into the
-  camera's optical frame. Costs a pass only when asked for.
+  camera's optical frame. Costs a pass only when asked for. With MSAA (the lit path) the
+  pass is multisampled too, so edge pixels blend their surfaces' normals.
 
 Anti-aliasing: llvmpipe's MSAA roughly doubles the frame time, so the fast path renders
 one sample per pixel and applies a small normalised reconstruction filter to the radiance
