@@ -390,9 +390,9 @@ class BlenderBackend(Backend):
                 "this BlenderBackend is closed (a newer one took over the process's Blender "
                 "session); make a new backend"
             )
-        self._set_camera(view)
         if view.want_normals:
             self._enable_normal_pass()
+        self._set_camera(view)
         self.target_obj.matrix_world = mathutils.Matrix(np.asarray(view.T_world_target))
         if os.path.exists(self._exr_path):
             os.remove(self._exr_path)

@@ -600,7 +600,8 @@ class PyrenderBackend(Backend):
         self._ncamera.fx, self._ncamera.fy = float(K.fx), float(K.fy)
         self._ncamera.cx, self._ncamera.cy = gl_principal_point(K.cx, K.cy)
         self._nscene.set_pose(self._ncamera_node, T_world_glcam(view.T_world_cam))
-        self._place_normal_target(view.T_world_target)
+        if self._target is not None and view.T_world_target is not None:
+            self._place_normal_target(view.T_world_target)  # (a scene may have none)
         gl = self._renderer._renderer
         gl.read_depth, gl.read_alpha = False, True
         flags = pyrender.RenderFlags.RGBA | pyrender.RenderFlags.FLAT
