@@ -13,14 +13,18 @@ import numpy as np
 
 from hw.interface import JointState
 from hw.kinematics import RigKinematics
-from hw.recording.mcap_writer import optical_frame_id
+from hw.recording.topics import BASE, NECK, WORLD, head_frame_id, optical_frame_id
 from hw.spec import SIDES
 
-WORLD, BASE, NECK = "world", "base_link", "neck"
-
-
-def head_frame_id(side: str) -> str:
-    return f"{side}_head"
+__all__ = [
+    "BASE",
+    "NECK",
+    "WORLD",
+    "head_frame_id",
+    "joint_transforms",
+    "pose_transform",
+    "static_transforms",
+]
 
 
 def static_transforms(kin: RigKinematics, sides=SIDES) -> list[tuple[str, str, np.ndarray]]:
