@@ -1,0 +1,344 @@
+"""The live view seen by a WebSocket client speaking Foxglove's protocol (``websockets``):
+it connects to 127.0.0.1, reads the advertised channels, subscribes to every topic and
+decodes the binary message-data frames with mcap-ros2-support's CDR decoder built from the
+advertised ``ros2msg`` schemas (not the rosbags serialiser the server uses). The content is
+checked against the SimRig's frames: images decode with OpenCV to the frame's size and
+pixels, CameraInfo carries the frame's K, /tf composed with scipy's quaternions gives the
+frame's T_world_robot @ T_robot_cam with rig_tf's frame ids, joint states equal the rig's
+readings, and the mission log's phase, detections and target arrive as published."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import socket
+import struct
+import subprocess
+import sys
+from collections import defaultdict
+
+import cv2
+import numpy as np
+import pytest
+from mcap.records import Schema
+from mcap_ros2.decoder import DecoderFactory
+from scipy.spatial.transform import Rotation
+
+from control.mission_log import (
+    DetectionRecord,
+    MissionLog,
+    ScanDetection,
+    TrackRecord,
+    TransitionRecord,
+)
+from hw.recording import rig_tf
+from hw.recording.live import LiveRig, LiveServer, attach_live
+from hw.spec import SIDES
+from hw.transforms import make_T
+
+websockets = pytest.importorskip("websockets")
+
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+#: quality-80 JPEG of a 320x240 flat-scene render: 43.8-44.0 dB measured; a 4 dB margin
+MIN_PSNR_DB = 40.0
+#: seconds a test waits for the server (generous: a loaded 2-core machine)
+PATIENCE_S = 20.0
+
+
+class FoxgloveClient:
+    """A minimal Foxglove WebSocket client: advertise -> subscribe -> message data."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.channels: dict[int, dict] = {}
+        self.by_sub: dict[int, dict] = {}
+        self.messages: dict[str, list[tuple[int, object]]] = defaultdict(list)
+        self._decoders: dict[int, object] = {}
+
+    async def __aenter__(self) -> FoxgloveClient:
+        self.ws = await websockets.connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None)
+        while not self.channels:
+            msg = json.loads(await asyncio.wait_for(self.ws.recv(), PATIENCE_S))
+            if msg["op"] == "advertise":
+                for ch in msg["channels"]:
+                    self.channels[ch["id"]] = ch
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.ws.close()
+
+    async def subscribe_all(self) -> None:
+        subs = []
+        for sub_id, (cid, ch) in enumerate(sorted(self.channels.items())):
+            self.by_sub[sub_id] = ch
+            schema = Schema(
+                id=cid,
+                name=ch["schemaName"],
+                encoding=ch["schemaEncoding"],
+                data=ch["schema"].encode(),
+            )
+            self._decoders[sub_id] = DecoderFactory().decoder_for(ch["encoding"], schema)
+            subs.append({"id": sub_id, "channelId": cid})
+        await self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    async def receive(self, until, timeout_s: float = PATIENCE_S) -> None:
+        try:
+            await self._receive(until, timeout_s)
+        except TimeoutError:
+            got = {t: len(v) for t, v in self.messages.items()}
+            raise AssertionError(f"timed out; received {got}") from None
+
+    async def _receive(self, until, timeout_s: float) -> None:
+        """Decode message-data frames until `until(self.messages)` holds."""
+        loop = asyncio.get_running_loop()
+        end = loop.time() + timeout_s
+        while not until(self.messages):
+            data = await asyncio.wait_for(self.ws.recv(), max(0.01, end - loop.time()))
+            if isinstance(data, bytes) and data[0] == 0x01:
+                sub_id, log_time = struct.unpack_from("<IQ", data, 1)
+                msg = self._decoders[sub_id](data[13:])
+                self.messages[self.by_sub[sub_id]["topic"]].append((log_time, msg))
+
+
+def ns(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def to_T(tf) -> np.ndarray:
+    q, t = tf.transform.rotation, tf.transform.translation
+    return make_T(Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), np.array([t.x, t.y, t.z]))
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    mse = np.mean((a.astype(float) - b.astype(float)) ** 2)
+    return 10 * math.log10(255.0**2 / max(mse, 1e-12))
+
+
+async def _wait_subscribed(server: LiveServer, topics) -> None:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + PATIENCE_S
+    while not all(server.has_subscribers(t) for t in topics):
+        assert loop.time() < end, "the server never saw the client's subscriptions"
+        await asyncio.sleep(0.02)
+
+
+@pytest.fixture(scope="module")
+def session():
+    """A SimRig behind LiveRig, a client subscribed to everything, 3 captures of both
+    cameras with moves and waits between, and a mission log that gains records."""
+    from synth.sim_rig import SimRig
+
+    sim = SimRig("flat", "320x240", seed=0)
+    server = LiveServer(0, spec=sim.spec).start()
+    rig = LiveRig(sim.rig_view(), server)
+    log = MissionLog()
+    rig.follow(log)
+    frames = []
+    published = {}
+
+    async def run():
+        async with FoxgloveClient(server.url) as client:
+            published["advertised"] = {ch["topic"]: ch for ch in client.channels.values()}
+            await client.subscribe_all()
+            await _wait_subscribed(server, published["advertised"])
+            for k in range(3):
+                log.transitions.append(
+                    TransitionRecord(rig.now_s(), None if k == 0 else "SEARCH", "ALIGN", "x")
+                )
+                caps = rig.capture()
+                frames.append(caps)
+                f = caps["left"]
+                log.scan_detections.append(
+                    ScanDetection("left", f.stamp_s, (100.0 + k, 50.0), 0.1, 0.0, 0.9, k == 2)
+                )
+                log.detections.append(
+                    DetectionRecord(
+                        "left",
+                        f.stamp_s,
+                        (100.0, 50.0),
+                        0.1,
+                        0.0,
+                        0.9,
+                        5.0,
+                        "default",
+                        (5.0, -0.5, 0.2 * k),
+                    )
+                )
+                log.track.append(
+                    TrackRecord(
+                        stamp_s=f.stamp_s,
+                        center_px={"left": (160.0, 120.0 + k), "right": (150.0, 121.0)},
+                        rho={},
+                        lost={},
+                        position_world_m=(4.0, 1.0 + k, 0.1),
+                        range_m=4.1,
+                        drive=(0.0, 0.0),
+                    )
+                )
+                rig.command({"left_pan_rad": 0.05 * (k + 1), "neck_pan_rad": -0.03 * (k + 1)})
+                rig.wait(0.2)
+            log.transitions.append(TransitionRecord(rig.now_s(), "TRACK", None, "done"))
+            rig.flush()
+            published["history"] = rig.readings()
+            await client.receive(
+                lambda m: (
+                    all(len(m[f"/{c}/image/compressed"]) >= 3 for c in SIDES)
+                    and len(m["/mission/phase"]) >= 4
+                    and len(m["/mission/target"]) >= 6
+                    and len(m["/left/detections"]) >= 6
+                    and len(m["/tf_static"]) >= 1
+                )
+            )
+            return client.messages
+
+    try:
+        messages = asyncio.run(run())
+    finally:
+        rig.close()
+    return {"frames": frames, "messages": messages, "server": server, **published}
+
+
+def test_every_topic_is_advertised_as_ros2_cdr(session):
+    adv = session["advertised"]
+    expected = {
+        "/left/image/compressed": "sensor_msgs/msg/CompressedImage",
+        "/right/camera_info": "sensor_msgs/msg/CameraInfo",
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
+        "/pose_estimate": "geometry_msgs/msg/PoseStamped",
+        "/left/detections": "visualization_msgs/msg/ImageMarker",
+        "/mission/target": "visualization_msgs/msg/Marker",
+        "/mission/phase": "std_msgs/msg/String",
+    }
+    for topic, msgtype in expected.items():
+        assert adv[topic]["schemaName"] == msgtype
+        assert adv[topic]["encoding"] == "cdr" and adv[topic]["schemaEncoding"] == "ros2msg"
+
+
+def test_images_and_camera_info_match_the_frames(session):
+    msgs = session["messages"]
+    for cam in SIDES:
+        imgs = {ns(m.header): m for _, m in msgs[f"/{cam}/image/compressed"]}
+        infos = {ns(m.header): m for _, m in msgs[f"/{cam}/camera_info"]}
+        for caps in session["frames"]:
+            f = caps[cam]
+            stamp = round(f.stamp_s * 1e9)
+            img, info = imgs[stamp], infos[stamp]
+            assert img.format == "jpeg"
+            assert img.header.frame_id == info.header.frame_id == f"{cam}_camera_optical"
+            decoded = cv2.imdecode(np.frombuffer(bytes(img.data), np.uint8), cv2.IMREAD_COLOR)
+            assert decoded.shape == f.image.shape == (240, 320, 3)
+            assert psnr(decoded[:, :, ::-1], f.image) > MIN_PSNR_DB
+            assert (info.width, info.height) == (320, 240)
+            np.testing.assert_allclose(np.reshape(info.k, (3, 3)), f.intrinsics.K, atol=1e-9)
+        # the message's log time is its header stamp
+        assert all(t == ns(m.header) for t, m in msgs[f"/{cam}/image/compressed"])
+
+
+def test_tf_chains_give_each_frames_camera_pose(session):
+    msgs = session["messages"]
+    static = {tf.child_frame_id: tf for _, m in msgs["/tf_static"] for tf in m.transforms}
+    by_stamp = defaultdict(dict)
+    for _, m in msgs["/tf"]:
+        for tf in m.transforms:
+            by_stamp[ns(tf.header)][(tf.header.frame_id, tf.child_frame_id)] = tf
+    for caps in session["frames"]:
+        for cam, f in caps.items():
+            tfs = by_stamp[round(f.stamp_s * 1e9)]
+            head = rig_tf.head_frame_id(cam)
+            optical = f"{cam}_camera_optical"
+            assert static[head].header.frame_id == rig_tf.NECK
+            T = (
+                to_T(tfs[(rig_tf.WORLD, rig_tf.BASE)])
+                @ to_T(tfs[(rig_tf.BASE, rig_tf.NECK)])
+                @ to_T(static[head])
+                @ to_T(tfs[(head, optical)])
+            )
+            np.testing.assert_allclose(T, f.T_world_robot @ f.T_robot_cam, atol=1e-9)
+
+
+def test_joint_states_and_pose_equal_the_rigs_readings(session):
+    msgs = session["messages"]
+    hist = session["history"]
+    assert len(msgs["/joint_states"]) >= 3
+    moved = False
+    for _, m in msgs["/joint_states"]:
+        for name, value in zip(m.name, m.position, strict=True):
+            ts, vs = hist.series(name)
+            i = int(np.searchsorted(ts, ns(m.header) * 1e-9 - 1e-9, side="left"))
+            assert 0 <= i < len(ts), f"{name} at a stamp the rig has no reading for"
+            assert value == pytest.approx(vs[i], abs=1e-12)
+        moved |= dict(zip(m.name, m.position, strict=True))["left_pan_rad"] > 0.1
+    assert moved, "the joint states never showed the commanded pan"
+    poses = msgs["/pose_estimate"]
+    assert poses and all(m.header.frame_id == "world" for _, m in poses)
+
+
+def test_the_mission_logs_phase_detections_and_target_arrive(session):
+    msgs = session["messages"]
+    phases = [m.data for _, m in msgs["/mission/phase"]]
+    assert phases == ["ALIGN", "ALIGN", "ALIGN", "END"]
+    left = [m for _, m in msgs["/left/detections"]]
+    scans = [m for m in left if m.ns in ("scan", "chosen")]
+    assert [(m.position.x, m.position.y) for m in scans] == [
+        (100.0, 50.0),
+        (101.0, 50.0),
+        (102.0, 50.0),
+    ]
+    assert [m.ns for m in scans] == ["scan", "scan", "chosen"]
+    tracks = [m for m in left if m.ns == "track"]
+    assert [m.position.y for m in tracks] == [120.0, 121.0, 122.0]
+    assert all(m.header.frame_id == "left_camera_optical" for m in left)
+    targets = [m for _, m in msgs["/mission/target"]]
+    world = [m for m in targets if m.ns == "track"]
+    assert [(m.header.frame_id, m.pose.position.y) for m in world] == [
+        ("world", 1.0),
+        ("world", 2.0),
+        ("world", 3.0),
+    ]
+    robot = [m for m in targets if m.ns == "detection"]
+    assert [(m.header.frame_id, m.pose.position.z) for m in robot] == [
+        ("base_link", 0.0),
+        ("base_link", 0.2),
+        ("base_link", 0.4),
+    ]
+
+
+def test_the_server_stopped_with_the_rig(session):
+    port = session["server"].port
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port), timeout=2):
+        pass
+
+
+def test_nothing_is_encoded_without_a_subscriber():
+    from synth.sim_rig import SimRig
+
+    sim = SimRig("flat", "320x240", seed=0)
+    rig, server = attach_live(sim.rig_view(), 0)
+    try:
+        assert server.port > 0 and server.url == f"ws://127.0.0.1:{server.port}"
+        rig.capture()
+        rig.wait(0.1)
+        assert server.counts == {}
+    finally:
+        rig.close()
+
+
+def test_a_taken_port_is_refused_with_its_number():
+    with LiveServer(0) as first:
+        with pytest.raises(OSError, match=str(first.port)):
+            LiveServer(first.port).start()
+
+
+def test_bad_ports_are_refused():
+    for bad in (-1, 65536, 1.5, True):
+        with pytest.raises(ValueError, match="0..65535"):
+            LiveServer(bad)
+
+
+def test_importing_the_live_module_loads_no_sdk():
+    code = "import sys, hw.recording.live; print('foxglove' in sys.modules, 'cv2' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
