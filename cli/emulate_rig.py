@@ -3,8 +3,10 @@
 Heads (Pelco-D on one pty, or VISCA over IP), a RoboClaw base on a pty and two MJPEG
 cameras rendered by the simulator. When ready it writes DIR/rig.toml (the hardware rig
 config pointing at them) and prints one JSON line
-``{"ready": true, "rig_config": "DIR/rig.toml", "cameras": {"left": URL, "right": URL}}``;
-it records each served frame's truth under DIR/truth/ and runs until SIGINT or SIGTERM.
+``{"ready": true, "rig_config": "DIR/rig.toml", "cameras": {"left": URL, "right": URL}}``
+(with ``"live": "ws://127.0.0.1:PORT"`` under ``--live``: every served frame, the true
+joints, body pose and target shown in Foxglove, docs/live.md); it records each served
+frame's truth under DIR/truth/ and runs until SIGINT or SIGTERM.
 """
 
 from __future__ import annotations
@@ -64,6 +66,9 @@ def register_rig(dev: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--wire-baud", type=int, default=9600, help="head serial line baud rate")
     p.add_argument("--poll-hz", type=float, default=10.0, help="head poll rate for rig.toml")
+    from cli.live_option import add_live_option
+
+    add_live_option(p)
     p.set_defaults(func=run_rig)
 
 
@@ -102,6 +107,11 @@ def run_rig(args: argparse.Namespace) -> int:
             f"--dir {directory} already holds an emulated rig's truth ({held[0].name}); "
             "choose another --dir or remove it"
         )
+    live = None
+    if args.live is not None:
+        from cli.live_option import start_live_server
+
+        live = start_live_server(args.live)
     try:
         emu = EmulatedRig(
             directory,
@@ -116,20 +126,28 @@ def run_rig(args: argparse.Namespace) -> int:
             target_heading_deg=args.target_heading_deg,
             wire_baud=args.wire_baud,
             poll_hz=args.poll_hz,
+            live=live,
         )
     except (ValueError, SceneError, FileNotFoundError) as exc:
+        if live is not None:
+            live.close()
         raise CliError(str(exc)) from None
-    with _Signals() as sig:
-        emu.start()
-        try:
-            _ready(
-                {
+    try:
+        with _Signals() as sig:
+            emu.start()
+            try:
+                ready = {
                     "rig_config": str(directory / "rig.toml"),
                     "cameras": emu.camera_urls(),
                     "truth": str(directory / "truth"),
                 }
-            )
-            sig.wait()
-        finally:
-            emu.close()
+                if live is not None:
+                    ready["live"] = live.url
+                _ready(ready)
+                sig.wait()
+            finally:
+                emu.close()
+    finally:
+        if live is not None:
+            live.close()
     return 0

@@ -173,7 +173,9 @@ class EmulatedRig:
     sensor's readout mode; fps: the cameras' frame rate (None: the mode's); exposure_s;
     quality: JPEG quality; target_xyz: the target's start (None: the scene's), resting on
     the terrain; wire_baud: the serial lines' baud (heads; the base runs at 38400);
-    poll_hz: the head poll rate written to rig.toml.
+    poll_hz: the head poll rate written to rig.toml; live: a started
+    hw.recording.live.LiveServer that shows every served frame with its true joints, body
+    pose and target (left open on close()).
     """
 
     def __init__(
@@ -193,6 +195,7 @@ class EmulatedRig:
         poll_hz: float = 10.0,
         spec: RigSpec | None = None,
         sensor_noise: bool = True,
+        live=None,
     ):
         if ptz not in PTZ_KINDS:
             raise ValueError(f"ptz must be one of {', '.join(PTZ_KINDS)}, got {ptz!r}")
@@ -248,6 +251,7 @@ class EmulatedRig:
         self.render_s: list[float] = []  # render + sensor time of recent frames
         self.latency_s = 0.0
         self.frames_served = {s: 0 for s in SIDES}
+        self.live = live
 
     # -- life cycle -------------------------------------------------------------------
     def start(self) -> EmulatedRig:
@@ -488,9 +492,29 @@ class EmulatedRig:
                 self._draw, side, joints, T_world_robot, target
             ).result()
             self._record(side, index, t_s, mid, joints, T_world_robot, T_world_cam, target, tt)
+            if self.live is not None:
+                self._publish_live(side, t_s, mid, image, joints, T_world_robot, target, tt)
             return image
 
         return render
+
+    def _publish_live(self, side, t_s, mid, image, joints, T_world_robot, target, tt):
+        """The served frame on the live view (hw.recording.live), stamped as a recording
+        stamps it (start of exposure), with the truth of its mid-exposure: joints, body
+        pose (/pose_estimate), target (/mission/target and its pixel, namespace truth)."""
+        from hw.recording.live import TRUTH_RGBA
+        from hw.recording.topics import WORLD
+
+        live = self.live
+        live.publish_image(
+            side, t_s, image, intrinsics_for(self.spec, joints.focal_mm(side), self.resolution)
+        )
+        live.publish_transforms(t_s, joints, T_world_robot)
+        live.publish_joints(mid, joints)
+        live.publish_pose(mid, T_world_robot)
+        live.publish_target(mid, target, WORLD, "truth", TRUTH_RGBA)
+        if tt.visible and tt.center_px is not None:
+            live.publish_detection(side, t_s, tt.center_px, "truth", TRUTH_RGBA)
 
     def _record(self, side, index, t_s, mid, joints, T_world_robot, T_world_cam, target, tt):
         row = {

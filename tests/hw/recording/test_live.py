@@ -342,3 +342,94 @@ def test_importing_the_live_module_loads_no_sdk():
     code = "import sys, hw.recording.live; print('foxglove' in sys.modules, 'cv2' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
+
+
+def test_emulate_rig_live_serves_its_frames_and_truth(tmp_path):
+    """`chameleon emulate rig --live 0` names its server in the ready line; a client gets
+    both cameras' images at the readout size, the true joints and the target's truth."""
+    import os
+    import select
+    import signal
+    import threading
+    import time
+    import urllib.request
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3]
+    with open(tmp_path / "stderr", "w") as err:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "cli.main", "emulate", "rig", "--scene", "flat",
+             "--dir", str(tmp_path / "emu"), "--fps", "5", "--live", "0"],
+            cwd=root, env=dict(os.environ, PYTHONPATH=str(root)),
+            stdout=subprocess.PIPE, stderr=err, text=True,
+        )  # fmt: skip
+    try:
+        ready, end = None, time.monotonic() + 120
+        while ready is None and time.monotonic() < end and proc.poll() is None:
+            if select.select([proc.stdout], [], [], 0.5)[0]:
+                line = proc.stdout.readline()
+                ready = json.loads(line) if line.startswith("{") else None
+        assert ready is not None, (tmp_path / "stderr").read_text()[-2000:]
+        assert ready["live"].startswith("ws://127.0.0.1:")
+        # the cameras render only while a client watches their streams (lazy MJPEG)
+        stop = threading.Event()
+
+        def read(url):
+            with urllib.request.urlopen(url, timeout=30) as stream:
+                while not stop.is_set() and stream.read(4096):
+                    pass
+
+        readers = [
+            threading.Thread(target=read, args=(u,), daemon=True) for u in ready["cameras"].values()
+        ]
+        for t in readers:
+            t.start()
+
+        async def watch():
+            async with FoxgloveClient(ready["live"]) as client:
+                await client.subscribe_all()
+                await client.receive(
+                    lambda m: (
+                        all(len(m[f"/{c}/image/compressed"]) >= 2 for c in SIDES)
+                        and m["/joint_states"]
+                        and m["/mission/target"]
+                        and m["/tf_static"]
+                    ),
+                    timeout_s=60,
+                )
+                return client.messages
+
+        msgs = asyncio.run(watch())
+        stop.set()
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            rc = proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait()
+    assert rc == 0, (tmp_path / "stderr").read_text()[-2000:]
+    for cam in SIDES:
+        for _, m in msgs[f"/{cam}/image/compressed"]:
+            img = cv2.imdecode(np.frombuffer(bytes(m.data), np.uint8), cv2.IMREAD_COLOR)
+            assert img.shape == (240, 320, 3) and m.header.frame_id == f"{cam}_camera_optical"
+    # the truth the emulator recorded for the served frames is what the live view showed
+    rows = [
+        json.loads(x) for x in (tmp_path / "emu" / "truth" / "left.jsonl").read_text().splitlines()
+    ]
+    by_stamp = {round(r["stamp_s"] * 1e9): r for r in rows}
+    for _, m in msgs["/left/image/compressed"]:
+        assert ns(m.header) in by_stamp
+    truth_mid = {round(r["mid_s"] * 1e9): r for r in rows}
+    checked = 0
+    for _, m in msgs["/joint_states"]:
+        row = truth_mid.get(ns(m.header))
+        if row is not None:
+            assert dict(zip(m.name, m.position, strict=True)) == pytest.approx(row["joints"])
+            checked += 1
+    assert checked >= 1
+    target = [m for _, m in msgs["/mission/target"] if m.ns == "truth"]
+    row = truth_mid.get(ns(target[0].header)) or next(iter(truth_mid.values()))
+    p = target[0].pose.position
+    assert target[0].header.frame_id == "world"
+    assert [p.x, p.y] == pytest.approx(row["target_world_m"][:2], abs=0.2)
