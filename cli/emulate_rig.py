@@ -111,7 +111,8 @@ def run_rig(args: argparse.Namespace) -> int:
     if args.live is not None:
         from cli.live_option import start_live_server
 
-        live = start_live_server(args.live)
+        # published from the camera threads: on a publisher thread, not theirs
+        live = start_live_server(args.live, background=True)
     try:
         emu = EmulatedRig(
             directory,

@@ -37,13 +37,13 @@ def add_live_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def start_live_server(port: int, spec=None):
-    """The started hw.recording.live.LiveServer on 127.0.0.1:`port`; a port that cannot be
-    served is a CliError naming it."""
+def start_live_server(port: int, spec=None, **options):
+    """The started hw.recording.live.LiveServer on 127.0.0.1:`port` (`options`: its
+    keyword arguments); a port that cannot be served is a CliError naming it."""
     from cli.main import CliError
     from hw.recording.live import LiveServer
 
     try:
-        return LiveServer(port, spec=spec).start()
+        return LiveServer(port, spec=spec, **options).start()
     except OSError as exc:
         raise CliError(f"--live {port}: {exc}") from None

@@ -3,21 +3,27 @@ package) serving the topics, frame ids and ROS 2 messages (CDR, ``ros2msg`` sche
 MCAP recordings (hw.recording.topics, hw.recording.ros_messages), so Foxglove shows a
 running mission as it shows its recording.
 
-- `LiveServer`: the server and its publish methods: camera images (CompressedImage JPEG
-  and CameraInfo, one header), /tf (pose estimate, neck, heads, cameras as
+- `LiveServer`: the server and its publish methods: camera images (CompressedImage JPEG;
+  CameraInfo with the image's header when the intrinsics change, to a new subscriber and
+  every `INFO_PERIOD_S` else), /tf (pose estimate, neck, heads, cameras as
   hw.recording.rig_tf), /tf_static (sent again whenever a client subscribes to it: a
   WebSocket has no latched topics), /joint_states, /pose_estimate, the mission's phase,
   its detections (ImageMarker circles in the image) and its target (a sphere Marker in
   ``world`` when tracked, in ``base_link`` when detected).
-- `LiveRig`: a `RigWrapper` that publishes every frame it returns (image, camera info,
-  /tf at the frame's stamp, as the recordings do) and, at most `state_rate_hz` per second
-  of rig time, the newest joint readings and pose estimate; `follow(log)` publishes what a
-  mission log gained (phase, detections, target) after each frame and wait.
+- `LiveRig`: a `RigWrapper` that publishes the frames it returns (image, camera info,
+  /tf at the frame's stamp, as the recordings do; at most `max_frame_hz` per camera and
+  wall second, a real camera's rate) and, at most `state_rate_hz` per wall second, the
+  newest joint readings and pose estimate; `follow(log)` publishes what a mission log
+  gained (phase, detections, target) after each frame and wait.
 - `attach_live(rig, port)`: both, for a mission runner.
 
 Bounded: each client gets at most `backlog` queued messages and loses the oldest when it
 falls behind (the mission never waits for a viewer); nothing is encoded for a topic nobody
-subscribes to. Stamps are the rig clock (s -> ns), the message log time equals its header
+subscribes to. Publishing runs on the caller's thread (a mission pays about 0.5 ms of CPU
+a published frame, benchmarks/bench_live.py), or with ``background=True`` on a publisher
+thread behind a bounded queue (the emulated rig's camera threads, whose timing matters).
+The rates are on the wall clock: they bound what a viewer is sent, never what the
+mission does. Stamps are the rig clock (s -> ns), the message log time equals its header
 stamp. The server stops on `close()` (and at interpreter exit, by the SDK).
 
 ``foxglove`` (and rosbags, OpenCV) load when a server starts, never by ``import hw``. The
@@ -30,6 +36,8 @@ from __future__ import annotations
 
 import math
 import threading
+import time
+from collections import deque
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -55,6 +63,21 @@ DEFAULT_PORT = 8765
 #: queued messages per client before the oldest are dropped (about 2 s of both cameras,
 #: their camera info, /tf and joint states at 30 fps)
 DEFAULT_BACKLOG = 512
+#: publications queued for the publisher thread before the oldest are dropped (a few
+#: frames of both cameras with their state)
+DEFAULT_QUEUE_LEN = 64
+#: frames shown per camera and wall second at most: a viewer's rate (half the sensor's 30
+#: fps), so that a simulated mission running faster than real time costs no more than one
+#: on the robot; the frames between are left out of the live view (images, camera info and
+#: their /tf), never out of the mission
+DEFAULT_MAX_FRAME_HZ = 15.0
+#: shown frames remembered to place a mission log's track pixels on their images
+SHOWN_FRAMES_KEPT = 64
+#: wall seconds between CameraInfo messages of a camera whose intrinsics do not change (a
+#: change, and a new subscriber, get one with the next image)
+INFO_PERIOD_S = 1.0
+#: joint states and pose estimate per wall second at most
+DEFAULT_STATE_HZ = 10.0
 #: JPEG quality of live images: a viewer's, not a recording's
 DEFAULT_JPEG_QUALITY = 80
 
@@ -87,12 +110,16 @@ class LiveServer:
         jpeg_quality: int = DEFAULT_JPEG_QUALITY,
         backlog: int = DEFAULT_BACKLOG,
         name: str = "chameleon rig",
+        queue_len: int = DEFAULT_QUEUE_LEN,
+        background: bool = False,
     ):
         self.requested_port = check_port(port)
         if not 1 <= int(jpeg_quality) <= 100:
             raise ValueError(f"jpeg_quality must be in 1..100, got {jpeg_quality!r}")
         if int(backlog) < 1:
             raise ValueError(f"backlog must be >= 1 message, got {backlog!r}")
+        if int(queue_len) < 1:
+            raise ValueError(f"queue_len must be >= 1, got {queue_len!r}")
         self.spec = spec or RigSpec()
         self.kin = RigKinematics(self.spec)
         self.cameras = tuple(cameras)
@@ -106,7 +133,23 @@ class LiveServer:
         self._ctx = None
         self._channels: dict[str, object] = {}
         self._lock = threading.Lock()
+        self.background = bool(background)
+        self._queue: deque = deque(maxlen=int(queue_len))
+        self._wake = threading.Event()
+        self._stopping = False
+        self._worker: threading.Thread | None = None
+        self._busy = False
+        #: CPU seconds the publisher thread spent publishing
+        self.cpu_s = 0.0
+        #: publications dropped because the publisher fell `queue_len` behind
+        self.dropped = 0
+        #: the first error a queued publication raised (the rest are counted in `errors`)
+        self.error: BaseException | None = None
+        self.errors = 0
         self._static_due = True
+        #: topics a client subscribed to since they were last sent (CameraInfo)
+        self._fresh: set[str] = set()
+        self._info_sent: dict[str, tuple[Intrinsics, float]] = {}
         self._marker_id = 0
         self._msgs = None
 
@@ -117,6 +160,7 @@ class LiveServer:
         from hw.recording.ros_messages import RosMessages
 
         self._msgs = RosMessages()
+        self._warm_up()
         self._ctx = ctx = foxglove.Context()  # the channels and server live while it does
         for topic, msgtype in topics.live_topics(self.cameras).items():
             schema = foxglove.Schema(
@@ -131,7 +175,7 @@ class LiveServer:
                 host="127.0.0.1",
                 port=self.requested_port,
                 context=ctx,
-                server_listener=_Listener(self),
+                server_listener=_listener(self),
                 message_backlog_size=self.backlog,
             )
         except Exception as exc:  # the SDK raises its own error type for a taken port
@@ -141,7 +185,79 @@ class LiveServer:
                 f"cannot serve the live view on 127.0.0.1:{self.requested_port}: {exc}"
             ) from None
         self.port = int(self._server.port)
+        self._worker = threading.Thread(target=self._work, name="live-publisher", daemon=True)
+        self._worker.start()
         return self
+
+    def _warm_up(self) -> None:
+        """Serialise one message of each type: rosbags compiles a type's serialiser on its
+        first use (~60 ms for all of them), which would otherwise fall on the first frames."""
+        from hw.optics import Intrinsics
+
+        m, h = self._msgs, self._msgs.header(0, "")
+        samples = {
+            topics.COMPRESSED_IMAGE: m.compressed_image(h, "jpeg", b"\xff\xd8"),
+            topics.CAMERA_INFO: m.camera_info(
+                h, Intrinsics(4, 4, 100.0, 100.0, 1.5, 1.5, 6.0, 3.2e-6)
+            ),
+            topics.JOINT_STATE: m.joint_state(0, {"neck_pan_rad": 0.0}),
+            topics.TF_MESSAGE: m.tf_message(0, [("a", "b", np.eye(4))]),
+            topics.POSE_STAMPED: m.pose_stamped(0, "a", np.eye(4)),
+            topics.IMAGE_MARKER: m.image_marker(h, "", 0, (0.0, 0.0), 1.0, (0, 0, 0, 0)),
+            topics.MARKER: m.sphere_marker(h, "", 0, (0.0, 0.0, 0.0), 1.0, (0, 0, 0, 0)),
+            topics.STRING: m.string(""),
+        }
+        for msgtype, msg in samples.items():
+            m.cdr(msg, msgtype)
+
+    # -- the publisher thread -----------------------------------------------------------
+    def submit(self, publish, *args) -> None:
+        """Run `publish(*args)` (one of the publish methods) on the publisher thread, so
+        that encoding and sending cost the caller a queue append. Its queue holds
+        `queue_len` publications; when it is full the oldest goes (counted in `dropped`).
+        The arguments must not change afterwards (frames are immutable)."""
+        if self._server is None or self._stopping:
+            return
+        if not self.background:
+            publish(*args)
+            return
+        with self._lock:
+            if len(self._queue) == self._queue.maxlen:
+                self.dropped += 1
+            self._queue.append((publish, args))
+        self._wake.set()
+
+    def drain(self, timeout_s: float = 5.0) -> bool:
+        """Wait (wall clock) until the queued publications have gone; True if they did."""
+        end = time.monotonic() + timeout_s
+        while self._queue or self._busy:
+            if time.monotonic() > end or self._worker is None or not self._worker.is_alive():
+                return False
+            time.sleep(0.005)
+        return True
+
+    def _work(self) -> None:
+        while True:
+            self._wake.wait()
+            self._wake.clear()
+            while True:
+                with self._lock:
+                    if not self._queue:
+                        break
+                    publish, args = self._queue.popleft()
+                    self._busy = True
+                t0 = time.thread_time()
+                try:
+                    publish(*args)
+                except Exception as exc:  # noqa: BLE001 - a viewer's problem never stops a run
+                    self.errors += 1
+                    if self.error is None:
+                        self.error = exc
+                finally:
+                    self.cpu_s += time.thread_time() - t0
+                    self._busy = False
+            if self._stopping:
+                return
 
     @property
     def url(self) -> str:
@@ -150,8 +266,15 @@ class LiveServer:
             raise RuntimeError("the live server has not started")
         return f"ws://127.0.0.1:{self.port}"
 
-    def close(self) -> None:
-        """Stop the server (idempotent)."""
+    def close(self, drain_s: float = 2.0) -> None:
+        """Send what is queued (for at most `drain_s` wall seconds), then stop the
+        publisher and the server (idempotent)."""
+        if self._server is not None and not self._stopping:
+            self.drain(drain_s)
+        self._stopping = True
+        self._wake.set()
+        if self._worker is not None:
+            self._worker.join(timeout=drain_s)
         server, self._server = self._server, None
         if server is not None:
             server.stop()
@@ -190,8 +313,9 @@ class LiveServer:
     def publish_image(
         self, camera: str, stamp_s: float, image_rgb: np.ndarray, intrinsics: Intrinsics
     ) -> None:
-        """One camera's HxWx3 uint8 RGB image (JPEG) and its CameraInfo, one header
-        (`stamp_s` rig clock, frame ``<camera>_camera_optical``)."""
+        """One camera's HxWx3 uint8 RGB image (JPEG) and, when due (module doc), its
+        CameraInfo with the same header (`stamp_s` rig clock, ``<camera>_camera_optical``):
+        a viewer's latest CameraInfo is always the one of the image it shows."""
         from hw.recording.ros_messages import check_image, encode_image, stamp_ns
 
         image_t, info_t = topics.image_topic(camera), topics.camera_info_topic(camera)
@@ -206,7 +330,22 @@ class LiveServer:
             msg = self._msgs.compressed_image(header, "jpeg", data)
             self._log(image_t, topics.COMPRESSED_IMAGE, stamp, msg)
         if want_info:
-            self._log(info_t, topics.CAMERA_INFO, stamp, self._msgs.camera_info(header, intrinsics))
+            # on a change, to a new subscriber, and at least every INFO_PERIOD_S otherwise
+            now = time.monotonic()
+            with self._lock:
+                last = self._info_sent.get(camera)
+                due = (
+                    info_t in self._fresh
+                    or last is None
+                    or last[0] != intrinsics
+                    or now - last[1] >= INFO_PERIOD_S
+                )
+                if due:
+                    self._fresh.discard(info_t)
+                    self._info_sent[camera] = (intrinsics, now)
+            if due:
+                info = self._msgs.camera_info(header, intrinsics)
+                self._log(info_t, topics.CAMERA_INFO, stamp, info)
 
     def publish_transforms(
         self,
@@ -308,39 +447,65 @@ class LiveServer:
         self._log(topics.MISSION_TARGET, topics.MARKER, stamp, msg)
 
 
-class _Listener:
+def _listener(server: LiveServer):
     """The SDK's server listener: a new /tf_static subscriber gets the mounts again."""
+    from foxglove.websocket import ServerListener
 
-    def __init__(self, server: LiveServer):
-        self._server = server
+    class Listener(ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            with server._lock:
+                if channel.topic == topics.TF_STATIC:
+                    server._static_due = True
+                else:
+                    server._fresh.add(channel.topic)
 
-    def on_subscribe(self, client, channel) -> None:
-        if channel.topic == topics.TF_STATIC:
-            with self._server._lock:
-                self._server._static_due = True
+    return Listener()
 
 
 class LiveRig(RigWrapper):
-    """Forwards to `inner` and publishes on `server` every frame it returns and, at most
-    `state_rate_hz` per second of rig time (after frames and waits), the newest joint
-    readings (/joint_states, /tf) and the pose estimate (/pose_estimate, /tf), each at its
-    own stamp. `follow(log)` adds a mission log's phase, detections and target (read
-    after each frame and wait). `close()` flushes the log and stops the server too."""
+    """Forwards to `inner` and publishes on `server` the frames it returns (at most
+    `max_frame_hz` per camera and wall second; None: every one) and, at most
+    `state_rate_hz` per wall second (after frames and waits), the newest joint readings
+    (/joint_states, /tf) and the pose estimate (/pose_estimate, /tf), each at its own
+    stamp. `follow(log)` adds a mission log's phase, detections and target (read after
+    each frame and wait). `close()` flushes the log and stops the server too."""
 
-    def __init__(self, inner: Rig, server: LiveServer, state_rate_hz: float = 30.0):
+    def __init__(
+        self,
+        inner: Rig,
+        server: LiveServer,
+        max_frame_hz: float | None = DEFAULT_MAX_FRAME_HZ,
+        state_rate_hz: float = DEFAULT_STATE_HZ,
+    ):
         super().__init__(inner)
-        if not (math.isfinite(state_rate_hz) and state_rate_hz > 0):
-            raise ValueError(f"state_rate_hz must be > 0, got {state_rate_hz!r}")
+        for name, v in (("max_frame_hz", max_frame_hz), ("state_rate_hz", state_rate_hz)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
         self.server = server
+        self.frame_period_s = 0.0 if max_frame_hz is None else 1.0 / float(max_frame_hz)
         self.state_period_s = 1.0 / float(state_rate_hz)
         self._last_state_s = -math.inf
+        self._last_frame_s: dict[str, float] = {}
+        #: frames shown and frames left out by `max_frame_hz`, by camera
+        self._shown_frames: dict[tuple[str, int], float] = {}  # (camera, seq) -> stamp_s
+        self.shown: dict[str, int] = {}
+        self.skipped: dict[str, int] = {}
         self._log = None
         self._seen: dict[str, int] = {}
 
     # -- frames -----------------------------------------------------------------------------
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
         f = self.inner.frame(camera, timeout_s)
-        self.server.publish_frame(f)
+        now = time.monotonic()
+        if now - self._last_frame_s.get(f.camera, -math.inf) >= self.frame_period_s:
+            self._last_frame_s[f.camera] = now
+            self.shown[f.camera] = self.shown.get(f.camera, 0) + 1
+            self._shown_frames[f.key] = f.stamp_s
+            if len(self._shown_frames) > SHOWN_FRAMES_KEPT:
+                del self._shown_frames[next(iter(self._shown_frames))]
+            self.server.submit(self.server.publish_frame, f)
+        else:
+            self.skipped[f.camera] = self.skipped.get(f.camera, 0) + 1
         self._publish_state()
         self.flush()
         return f
@@ -386,17 +551,24 @@ class LiveRig(RigWrapper):
             or s.has_subscribers(topics.POSE_ESTIMATE)
         ):
             return
-        now = self.inner.now_s()
+        now = time.monotonic()
         if now - self._last_state_s < self.state_period_s:
             return
         self._last_state_s = now
-        latest = self.inner.readings().latest()
-        if latest:
-            stamp = max(r.stamp_s for r in latest.values())
-            positions = {j: r.value for j, r in latest.items()}
+        # state(), not readings(): a rig view hands out readings() as a copy of the history
+        st = self.inner.state()
+        pose = self.inner.pose_estimate()
+        s.submit(self._send_state, st, pose)
+
+    def _send_state(self, st, pose) -> None:
+        """(publisher thread) the newest readings (at the newest one's stamp) and the pose
+        estimate (at its stamp)."""
+        s = self.server
+        if st.ages_s:
+            stamp = st.stamp_s - min(st.ages_s.values())
+            positions = {j: v for j, v in st.positions.as_dict().items() if j in st.ages_s}
             s.publish_joints(stamp, positions)
             s.publish_transforms(stamp, JointState(**positions))
-        pose = self.inner.pose_estimate()
         s.publish_pose(pose.stamp_s, pose.T_world_robot)
         s.publish_transforms(pose.stamp_s, T_world_robot=pose.T_world_robot)
 
@@ -424,17 +596,40 @@ class LiveRig(RigWrapper):
         """Publish what the followed log gained since the last flush."""
         if self._log is None:
             return
+        names = ("transitions", "scan_detections", "detections", "track")
+        new = {name: self._new(name) for name in names}
+        # a track record's pixels annotate its frames: only those shown are sent, at their
+        # stamps (a record that names no frame is sent at its own stamp)
+        tracks = []
+        for t in new["track"]:
+            seq = getattr(t, "seq", None) or {}
+            if not seq:
+                tracks.append((t, {c: t.stamp_s for c in t.center_px}))
+                continue
+            stamps = {
+                c: self._shown_frames[(c, seq[c])]
+                for c in t.center_px
+                if (c, seq.get(c)) in self._shown_frames
+            }
+            if any((c, n) in self._shown_frames for c, n in seq.items()):
+                tracks.append((t, stamps))  # its target too, when one of its frames shows
+        new["track"] = tracks
+        if any(new.values()):
+            self.server.submit(self._send_log, new)
+
+    def _send_log(self, new: dict[str, list]) -> None:
+        """(publisher thread) the log's new records (frozen dataclasses)."""
         s = self.server
-        for t in self._new("transitions"):
+        for t in new["transitions"]:
             s.publish_phase(t.target if t.target is not None else "END", t.stamp_s)
-        for d in self._new("scan_detections"):
+        for d in new["scan_detections"]:
             ns, rgba = ("chosen", CHOSEN_RGBA) if d.chosen else ("scan", SCAN_RGBA)
             s.publish_detection(d.camera, d.stamp_s, d.center_px, ns, rgba)
-        for d in self._new("detections"):
+        for d in new["detections"]:
             s.publish_target(d.stamp_s, d.position_robot_m, topics.BASE, "detection", CHOSEN_RGBA)
-        for t in self._new("track"):
-            for cam, uv in t.center_px.items():
-                s.publish_detection(cam, t.stamp_s, uv, "track", TRACK_RGBA)
+        for t, stamps in new["track"]:
+            for cam, stamp_s in stamps.items():
+                s.publish_detection(cam, stamp_s, t.center_px[cam], "track", TRACK_RGBA)
             s.publish_target(t.stamp_s, t.position_world_m, topics.WORLD, "track", TRACK_RGBA)
 
 

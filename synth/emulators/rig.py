@@ -492,8 +492,10 @@ class EmulatedRig:
                 self._draw, side, joints, T_world_robot, target
             ).result()
             self._record(side, index, t_s, mid, joints, T_world_robot, T_world_cam, target, tt)
-            if self.live is not None:
-                self._publish_live(side, t_s, mid, image, joints, T_world_robot, target, tt)
+            if self.live is not None:  # on the live server's publisher thread
+                self.live.submit(
+                    self._publish_live, side, t_s, mid, image, joints, T_world_robot, target, tt
+                )
             return image
 
         return render

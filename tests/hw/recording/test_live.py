@@ -68,6 +68,9 @@ class FoxgloveClient:
     async def __aexit__(self, *exc) -> None:
         await self.ws.close()
 
+    def channels_by_topic(self) -> dict[str, dict]:
+        return {ch["topic"]: ch for ch in self.channels.values()}
+
     async def subscribe_all(self) -> None:
         subs = []
         for sub_id, (cid, ch) in enumerate(sorted(self.channels.items())):
@@ -131,7 +134,7 @@ def session():
 
     sim = SimRig("flat", "320x240", seed=0)
     server = LiveServer(0, spec=sim.spec).start()
-    rig = LiveRig(sim.rig_view(), server)
+    rig = LiveRig(sim.rig_view(), server, max_frame_hz=None, state_rate_hz=1e6)
     log = MissionLog()
     rig.follow(log)
     frames = []
@@ -174,9 +177,16 @@ def session():
                         position_world_m=(4.0, 1.0 + k, 0.1),
                         range_m=4.1,
                         drive=(0.0, 0.0),
+                        seq={c: caps[c].seq for c in SIDES},
                     )
                 )
-                rig.command({"left_pan_rad": 0.05 * (k + 1), "neck_pan_rad": -0.03 * (k + 1)})
+                rig.command(
+                    {
+                        "left_pan_rad": 0.05 * (k + 1),
+                        "neck_pan_rad": -0.03 * (k + 1),
+                        "left_focal_mm": 6.0 + 3.0 * (k + 1),
+                    }
+                )
                 rig.wait(0.2)
             log.transitions.append(TransitionRecord(rig.now_s(), "TRACK", None, "done"))
             rig.flush()
@@ -221,20 +231,29 @@ def test_images_and_camera_info_match_the_frames(session):
     msgs = session["messages"]
     for cam in SIDES:
         imgs = {ns(m.header): m for _, m in msgs[f"/{cam}/image/compressed"]}
-        infos = {ns(m.header): m for _, m in msgs[f"/{cam}/camera_info"]}
+        infos = sorted((ns(m.header), m) for _, m in msgs[f"/{cam}/camera_info"])
+        assert infos, f"no camera info of {cam}"
         for caps in session["frames"]:
             f = caps[cam]
             stamp = round(f.stamp_s * 1e9)
-            img, info = imgs[stamp], infos[stamp]
-            assert img.format == "jpeg"
-            assert img.header.frame_id == info.header.frame_id == f"{cam}_camera_optical"
+            img = imgs[stamp]
+            assert img.format == "jpeg" and img.header.frame_id == f"{cam}_camera_optical"
             decoded = cv2.imdecode(np.frombuffer(bytes(img.data), np.uint8), cv2.IMREAD_COLOR)
             assert decoded.shape == f.image.shape == (240, 320, 3)
             assert psnr(decoded[:, :, ::-1], f.image) > MIN_PSNR_DB
+            # the camera info a viewer holds for this image: the newest at or before it
+            held = [m for t, m in infos if t <= stamp]
+            assert held, f"{cam}: an image came before any camera info"
+            info = held[-1]
+            assert info.header.frame_id == f"{cam}_camera_optical"
             assert (info.width, info.height) == (320, 240)
             np.testing.assert_allclose(np.reshape(info.k, (3, 3)), f.intrinsics.K, atol=1e-9)
-        # the message's log time is its header stamp
+        # every camera info shares the header of an image, and log time is header stamp
+        assert all(t in imgs for t, _ in infos)
         assert all(t == ns(m.header) for t, m in msgs[f"/{cam}/image/compressed"])
+    # the left camera zoomed between frames: each change sent its camera info
+    fx = {caps["left"].intrinsics.fx for caps in session["frames"]}
+    assert len(fx) == 3 and len(msgs["/left/camera_info"]) >= 3
 
 
 def test_tf_chains_give_each_frames_camera_pose(session):
@@ -267,8 +286,9 @@ def test_joint_states_and_pose_equal_the_rigs_readings(session):
     for _, m in msgs["/joint_states"]:
         for name, value in zip(m.name, m.position, strict=True):
             ts, vs = hist.series(name)
-            i = int(np.searchsorted(ts, ns(m.header) * 1e-9 - 1e-9, side="left"))
-            assert 0 <= i < len(ts), f"{name} at a stamp the rig has no reading for"
+            # the joint's newest reading at the message's stamp (1 ns: the stamp's rounding)
+            i = int(np.searchsorted(ts, ns(m.header) * 1e-9 + 1e-9, side="right")) - 1
+            assert 0 <= i < len(ts), f"{name}: no reading at or before the message's stamp"
             assert value == pytest.approx(vs[i], abs=1e-12)
         moved |= dict(zip(m.name, m.position, strict=True))["left_pan_rad"] > 0.1
     assert moved, "the joint states never showed the commanded pan"
@@ -290,6 +310,11 @@ def test_the_mission_logs_phase_detections_and_target_arrive(session):
     assert [m.ns for m in scans] == ["scan", "scan", "chosen"]
     tracks = [m for m in left if m.ns == "track"]
     assert [m.position.y for m in tracks] == [120.0, 121.0, 122.0]
+    # a track pixel annotates its own frame: stamped with that camera's image
+    right = [m for _, m in msgs["/right/detections"] if m.ns == "track"]
+    assert [ns(m.header) for m in right] == [
+        round(caps["right"].stamp_s * 1e9) for caps in session["frames"]
+    ]
     assert all(m.header.frame_id == "left_camera_optical" for m in left)
     targets = [m for _, m in msgs["/mission/target"]]
     world = [m for m in targets if m.ns == "track"]
@@ -324,6 +349,59 @@ def test_nothing_is_encoded_without_a_subscriber():
         assert server.counts == {}
     finally:
         rig.close()
+
+
+def test_max_frame_hz_thins_the_frames_shown_never_those_returned():
+    """A cap of one frame per camera in 1000 wall seconds shows each camera's first frame
+    only, and only the track pixels and target of that frame; the mission still gets
+    every frame."""
+    from synth.sim_rig import SimRig
+
+    sim = SimRig("flat", "320x240", seed=0)
+    server = LiveServer(0, spec=sim.spec).start()
+    rig = LiveRig(sim.rig_view(), server, max_frame_hz=1e-3)
+    log = MissionLog()
+    rig.follow(log)
+
+    async def run():
+        async with FoxgloveClient(server.url) as client:
+            await client.subscribe_all()
+            await _wait_subscribed(server, list(client.channels_by_topic()))
+            seqs = []
+            for k in range(3):
+                caps = rig.capture()
+                seqs.append({c: f.seq for c, f in caps.items()})
+                log.track.append(
+                    TrackRecord(
+                        stamp_s=caps["left"].stamp_s,
+                        center_px={c: (10.0 * k, 5.0) for c in SIDES},
+                        rho={},
+                        lost={},
+                        position_world_m=(1.0, float(k), 0.0),
+                        range_m=1.0,
+                        drive=(0.0, 0.0),
+                        seq=seqs[-1],
+                    )
+                )
+            rig.flush()
+            await client.receive(
+                lambda m: (
+                    all(m[f"/{c}/image/compressed"] and m[f"/{c}/detections"] for c in SIDES)
+                    and m["/mission/target"]
+                )
+            )
+            return seqs, client.messages
+
+    try:
+        seqs, msgs = asyncio.run(run())
+    finally:
+        rig.close()
+    assert [s["left"] for s in seqs] == [0, 1, 2]
+    assert rig.shown == {"left": 1, "right": 1} and rig.skipped == {"left": 2, "right": 2}
+    # what the server handed out (the client saw the first of each, above)
+    assert server.counts["/left/image/compressed"] == server.counts["/right/camera_info"] == 1
+    assert server.counts["/left/detections"] == server.counts["/mission/target"] == 1
+    assert [m.position.x for _, m in msgs["/right/detections"]] == [0.0]
 
 
 def test_a_taken_port_is_refused_with_its_number():
