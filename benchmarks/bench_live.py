@@ -28,7 +28,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from control.mission import Mission, MissionConfig  # noqa: E402
-from hw.recording.live import attach_live  # noqa: E402
+from hw.recording.live import DEFAULT_MAX_FRAME_HZ, attach_live  # noqa: E402
 from perception.pipeline import Perception  # noqa: E402
 from synth.scene import target_rest_position  # noqa: E402
 from synth.sim_rig import SimRig  # noqa: E402
@@ -84,14 +84,16 @@ def _timed(fn, spent: list[float], depth: list[int]):
     return timed
 
 
-def one_run(frames: int, live: bool, background: bool = False) -> dict:
+def one_run(frames: int, live: bool, background: bool = False, every: bool = False) -> dict:
     rig = SimRig(scene="flat", resolution="320x240", seed=0)
     p0 = np.asarray(rig.scene.target.position_world_m[:2], float)
     v = np.array([0.0, 0.15])
     rig.set_target_trajectory(lambda t: target_rest_position(rig.scene, *(p0 + v * t)))
     view, server, client = rig.rig_view(), None, None
     if live:
-        view, server = attach_live(view, 0, background=background)
+        view, server = attach_live(
+            view, 0, max_frame_hz=None if every else DEFAULT_MAX_FRAME_HZ, background=background
+        )
         client = subprocess.Popen(
             [sys.executable, __file__, "--client", server.url],
             stdin=subprocess.PIPE,
@@ -151,16 +153,18 @@ def main() -> None:
     ap.add_argument(
         "--background", action="store_true", help="publish on the server's publisher thread"
     )
+    ap.add_argument("--every-frame", action="store_true", help="show every frame (no max_frame_hz)")
     ap.add_argument("--client", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.client:
         client_main(args.client)
         return
     repeats, frames = (2, 20) if args.quick else (args.repeats, args.frames)
+    one_run(frames, False)  # warm-up, not counted: the first run pays the imports and caches
     runs = []
     for _ in range(repeats):
         for live in (False, True):
-            runs.append(one_run(frames, live, args.background))
+            runs.append(one_run(frames, live, args.background, args.every_frame))
     cpu_off = statistics.median(r["cpu_ms_per_frame"] for r in runs if not r["live"])
     cpu_on = statistics.median(r["cpu_ms_per_frame"] for r in runs if r["live"])
     off = statistics.median(r["frames_per_s"] for r in runs if not r["live"])
@@ -178,6 +182,9 @@ def main() -> None:
                 "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
                 "tracked_frames": frames,
                 "publisher": "background thread" if args.background else "mission thread",
+                "frames_shown": "every one"
+                if args.every_frame
+                else f"<= {DEFAULT_MAX_FRAME_HZ:g}/s a camera",
                 "frames_per_s": {"without_live": off, "with_live": on},
                 "cost_percent": round(100 * (off - on) / off, 1),
                 "cpu_ms_per_frame": {"without_live": cpu_off, "with_live": cpu_on},

@@ -633,9 +633,15 @@ class LiveRig(RigWrapper):
             s.publish_target(t.stamp_s, t.position_world_m, topics.WORLD, "track", TRACK_RGBA)
 
 
-def attach_live(rig: Rig, port: int = DEFAULT_PORT, **server_options) -> tuple[LiveRig, LiveServer]:
+def attach_live(
+    rig: Rig,
+    port: int = DEFAULT_PORT,
+    max_frame_hz: float | None = DEFAULT_MAX_FRAME_HZ,
+    **server_options,
+) -> tuple[LiveRig, LiveServer]:
     """(the rig wrapped to publish live, its started server on 127.0.0.1:`port`; 0: a
     free port, `server.port` the bound one). Wrap the rig the mission drives, then
-    ``rig.follow(mission.log)``; `rig.close()` or `server.close()` stops the server."""
+    ``rig.follow(mission.log)``; `rig.close()` or `server.close()` stops the server.
+    `max_frame_hz`: LiveRig's; `server_options`: LiveServer's keyword arguments."""
     server = LiveServer(port, spec=rig.spec, **server_options).start()
-    return LiveRig(rig, server), server
+    return LiveRig(rig, server, max_frame_hz=max_frame_hz), server

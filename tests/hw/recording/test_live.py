@@ -511,3 +511,30 @@ def test_emulate_rig_live_serves_its_frames_and_truth(tmp_path):
     p = target[0].pose.position
     assert target[0].header.frame_id == "world"
     assert [p.x, p.y] == pytest.approx(row["target_world_m"][:2], abs=0.2)
+
+
+@pytest.mark.parametrize(
+    ("argv", "port"),
+    [([], None), (["--live"], 8765), (["--live", "0"], 0), (["--live=9001"], 9001)],
+)
+def test_the_live_option_parses(argv, port):
+    import argparse
+
+    from cli.live_option import add_live_option
+
+    p = argparse.ArgumentParser()
+    add_live_option(p)
+    assert p.parse_args(argv).live == port
+
+
+@pytest.mark.parametrize("bad", ["-1", "65536", "x", "1.5"])
+def test_the_live_option_refuses_bad_ports(bad, capsys):
+    import argparse
+
+    from cli.live_option import add_live_option
+
+    p = argparse.ArgumentParser()
+    add_live_option(p)
+    with pytest.raises(SystemExit):
+        p.parse_args([f"--live={bad}"])
+    assert "--live takes a TCP port 0..65535" in capsys.readouterr().err
