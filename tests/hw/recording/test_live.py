@@ -538,3 +538,16 @@ def test_the_live_option_refuses_bad_ports(bad, capsys):
     with pytest.raises(SystemExit):
         p.parse_args([f"--live={bad}"])
     assert "--live takes a TCP port 0..65535" in capsys.readouterr().err
+
+
+def test_emulate_rig_refuses_a_taken_live_port(tmp_path):
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        r = subprocess.run(
+            [sys.executable, "-m", "cli.main", "emulate", "rig", "--dir", str(tmp_path / "e"),
+             "--live", str(port)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    assert r.returncode == 2 and f"--live {port}" in r.stderr and "in use" in r.stderr
