@@ -12,11 +12,13 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import os
 import socket
 import struct
 import subprocess
 import sys
 from collections import defaultdict
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -39,6 +41,7 @@ from hw.transforms import make_T
 
 websockets = pytest.importorskip("websockets")
 
+ROOT = Path(__file__).resolve().parents[3]
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 #: quality-80 JPEG of a 320x240 flat-scene render: 43.8-44.0 dB measured; a 4 dB margin
 MIN_PSNR_DB = 40.0
@@ -425,15 +428,13 @@ def test_importing_the_live_module_loads_no_sdk():
 def test_emulate_rig_live_serves_its_frames_and_truth(tmp_path):
     """`chameleon emulate rig --live 0` names its server in the ready line; a client gets
     both cameras' images at the readout size, the true joints and the target's truth."""
-    import os
     import select
     import signal
     import threading
     import time
     import urllib.request
-    from pathlib import Path
 
-    root = Path(__file__).resolve().parents[3]
+    root = ROOT
     with open(tmp_path / "stderr", "w") as err:
         proc = subprocess.Popen(
             [sys.executable, "-m", "cli.main", "emulate", "rig", "--scene", "flat",
@@ -548,6 +549,7 @@ def test_emulate_rig_refuses_a_taken_live_port(tmp_path):
         r = subprocess.run(
             [sys.executable, "-m", "cli.main", "emulate", "rig", "--dir", str(tmp_path / "e"),
              "--live", str(port)],
+            cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
     assert r.returncode == 2 and f"--live {port}" in r.stderr and "in use" in r.stderr
