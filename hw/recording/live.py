@@ -19,8 +19,8 @@ running mission as it shows its recording.
 
 Bounded: each client gets at most `backlog` queued messages and loses the oldest when it
 falls behind (the mission never waits for a viewer); nothing is encoded for a topic nobody
-subscribes to. Publishing runs on the caller's thread (a mission pays about 0.5 ms of CPU
-a published frame, benchmarks/bench_live.py), or with ``background=True`` on a publisher
+subscribes to. Publishing runs on the caller's thread (about 0.3 ms of CPU a frame shown,
+with its camera info and /tf: benchmarks/bench_live.py), or with ``background=True`` on a publisher
 thread behind a bounded queue (the emulated rig's camera threads, whose timing matters).
 The rates are on the wall clock: they bound what a viewer is sent, never what the
 mission does. Stamps are the rig clock (s -> ns), the message log time equals its header
@@ -139,7 +139,7 @@ class LiveServer:
         self._stopping = False
         self._worker: threading.Thread | None = None
         self._busy = False
-        #: CPU seconds the publisher thread spent publishing
+        #: CPU seconds the publisher thread spent publishing (with `background`)
         self.cpu_s = 0.0
         #: publications dropped because the publisher fell `queue_len` behind
         self.dropped = 0
@@ -185,8 +185,9 @@ class LiveServer:
                 f"cannot serve the live view on 127.0.0.1:{self.requested_port}: {exc}"
             ) from None
         self.port = int(self._server.port)
-        self._worker = threading.Thread(target=self._work, name="live-publisher", daemon=True)
-        self._worker.start()
+        if self.background:
+            self._worker = threading.Thread(target=self._work, name="live-publisher", daemon=True)
+            self._worker.start()
         return self
 
     def _warm_up(self) -> None:
@@ -212,14 +213,16 @@ class LiveServer:
 
     # -- the publisher thread -----------------------------------------------------------
     def submit(self, publish, *args) -> None:
-        """Run `publish(*args)` (one of the publish methods) on the publisher thread, so
-        that encoding and sending cost the caller a queue append. Its queue holds
-        `queue_len` publications; when it is full the oldest goes (counted in `dropped`).
-        The arguments must not change afterwards (frames are immutable)."""
+        """Run `publish(*args)` (one of the publish methods): now, or with `background` on
+        the publisher thread, so that encoding and sending cost the caller a queue append
+        (its queue holds `queue_len` publications; when it is full the oldest goes, counted
+        in `dropped`; the arguments must not change afterwards: frames are immutable).
+        Either way an error is kept (`error`, `errors`), never raised: a viewer's problem
+        never stops a run."""
         if self._server is None or self._stopping:
             return
         if not self.background:
-            publish(*args)
+            self._run(publish, args)
             return
         with self._lock:
             if len(self._queue) == self._queue.maxlen:
@@ -248,16 +251,21 @@ class LiveServer:
                     self._busy = True
                 t0 = time.thread_time()
                 try:
-                    publish(*args)
-                except Exception as exc:  # noqa: BLE001 - a viewer's problem never stops a run
-                    self.errors += 1
-                    if self.error is None:
-                        self.error = exc
+                    self._run(publish, args)
                 finally:
                     self.cpu_s += time.thread_time() - t0
                     self._busy = False
             if self._stopping:
                 return
+
+    def _run(self, publish, args) -> None:
+        try:
+            publish(*args)
+        except Exception as exc:  # noqa: BLE001 - a viewer's problem never stops a run
+            with self._lock:
+                self.errors += 1
+                if self.error is None:
+                    self.error = exc
 
     @property
     def url(self) -> str:

@@ -407,6 +407,30 @@ def test_max_frame_hz_thins_the_frames_shown_never_those_returned():
     assert [m.position.x for _, m in msgs["/right/detections"]] == [0.0]
 
 
+@pytest.mark.parametrize("background", [False, True])
+def test_a_publication_that_fails_is_kept_never_raised(background):
+    """A bad image (its size is not the intrinsics') fails to publish; the caller goes on."""
+    from hw.optics import Intrinsics
+
+    intr = Intrinsics(320, 240, 300.0, 300.0, 159.5, 119.5, 6.0, 3.2e-6)
+    with LiveServer(0, background=background) as server:
+
+        async def run():
+            async with FoxgloveClient(server.url) as client:
+                await client.subscribe_all()
+                await _wait_subscribed(server, ["/left/image/compressed"])
+                bad = np.zeros((10, 10, 3), np.uint8)
+                server.submit(server.publish_image, "left", 1.0, bad, intr)
+                good = np.zeros((240, 320, 3), np.uint8)
+                server.submit(server.publish_image, "left", 2.0, good, intr)
+                await client.receive(lambda m: m["/left/image/compressed"])
+                return client.messages
+
+        msgs = asyncio.run(run())
+    assert server.errors == 1 and "10x10" in str(server.error)
+    assert [ns(m.header) for _, m in msgs["/left/image/compressed"]] == [2_000_000_000]
+
+
 def test_a_taken_port_is_refused_with_its_number():
     with LiveServer(0) as first:
         with pytest.raises(OSError, match=str(first.port)):
