@@ -550,6 +550,14 @@ class LiveRig(RigWrapper):
         finally:
             self.server.close()
 
+    def close_live(self) -> None:
+        """Publish what the followed log still holds and stop the server, leaving the
+        wrapped rig open (for a runner that closes its rig itself)."""
+        try:
+            self.flush()
+        finally:
+            self.server.close()
+
     # -- state --------------------------------------------------------------------------------
     def _publish_state(self) -> None:
         s = self.server

@@ -208,7 +208,9 @@ def session():
     try:
         messages = asyncio.run(run())
     finally:
-        rig.close()
+        rig.close_live()
+    published["sim_still_open"] = sim.rig_view().capture()["left"].image.shape
+    sim.close()
     return {"frames": frames, "messages": messages, "server": server, **published}
 
 
@@ -334,7 +336,8 @@ def test_the_mission_logs_phase_detections_and_target_arrive(session):
     ]
 
 
-def test_the_server_stopped_with_the_rig(session):
+def test_close_live_stops_the_server_and_leaves_the_rig_open(session):
+    assert session["sim_still_open"] == (240, 320, 3)
     port = session["server"].port
     with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port), timeout=2):
         pass
