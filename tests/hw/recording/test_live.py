@@ -580,3 +580,41 @@ def test_emulate_rig_refuses_a_taken_live_port(tmp_path):
             capture_output=True, text=True, timeout=120,
         )  # fmt: skip
     assert r.returncode == 2 and f"--live {port}" in r.stderr and "in use" in r.stderr
+
+
+def test_a_mission_seen_live_shows_its_phases_and_track(tmp_path):
+    """A real mission on the SimRig through attach_live: the phases arrive in the order of
+    the log's transitions, and the tracked target markers are the log's track positions."""
+    from control.mission import Mission, MissionConfig
+    from synth.sim_rig import SimRig
+
+    sim = SimRig("flat", "320x240", seed=0)
+    rig, server = attach_live(sim.rig_view(), 0)
+
+    async def run():
+        async with FoxgloveClient(server.url) as client:
+            await client.subscribe_all()
+            await _wait_subscribed(server, list(client.channels_by_topic()))
+            mission = Mission(rig, MissionConfig(track_frames=5))
+            rig.follow(mission.log)
+            log = mission.run()
+            rig.flush()
+            await client.receive(lambda m: any(x.data == "END" for _, x in m["/mission/phase"]))
+            return log, client.messages
+
+    try:
+        log, msgs = asyncio.run(run())
+    finally:
+        rig.close()
+    assert log.success, log.reason
+    expected = [t.target if t.target is not None else "END" for t in log.transitions]
+    assert [m.data for _, m in msgs["/mission/phase"]] == expected
+    # the track steps whose frames were shown (at most 15 a camera a second), in order
+    shown = [
+        (m.pose.position.x, m.pose.position.y, m.pose.position.z)
+        for _, m in msgs["/mission/target"]
+        if m.ns == "track"
+    ]
+    steps = iter(tuple(t.position_world_m) for t in log.track)
+    assert shown and all(p in steps for p in shown), "track markers not the log's, in order"
+    assert msgs["/left/image/compressed"] and msgs["/joint_states"] and msgs["/pose_estimate"]
