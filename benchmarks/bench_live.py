@@ -3,10 +3,11 @@
 that receives and discards the messages, as a viewer would). The issue's bound: the live
 view may cost the mission at most 10 % of its speed. Flat scene, 320x240, pyrender, the
 target moving at 0.15 m/s; runs alternate (off, on, off, on, ...) so that a change of the
-machine's load hits both. Besides the two speeds (whose gap a loaded machine blurs) it prints
-the live view's work per frame (the mission thread's queueing plus the publisher thread's
-CPU time: encoding, serialising, sending) over the frame time without it, the cost the
-mission would bear if both ran on one core. Prints JSON.
+machine's load hits both. Besides the two speeds and the process CPU a frame (whose gaps a
+loaded machine blurs by several per cent either way) it prints the live view's own CPU a
+frame, measured where it is spent (thread CPU time in the live code on the mission's thread,
+the publisher thread's, the SDK server threads'), over the mission's CPU a frame without it:
+the steadiest figure on a shared machine. Prints JSON.
 
 Run: .venv/bin/python benchmarks/bench_live.py [--quick] [--repeats N] [--frames N]
 """
@@ -53,10 +54,13 @@ def client_main(url: str) -> None:
             print("subscribed", flush=True)
             loop = asyncio.get_running_loop()
             done = loop.run_in_executor(None, sys.stdin.read)
-            while not done.done():
+            quiet = 0  # after stdin closes: until 0.5 s pass with nothing more
+            while not done.done() or quiet < 5:
                 try:
-                    data = await asyncio.wait_for(ws.recv(), 0.2)
+                    data = await asyncio.wait_for(ws.recv(), 0.1)
+                    quiet = 0
                 except TimeoutError:
+                    quiet += done.done()
                     continue
                 except websockets.ConnectionClosed:
                     break
@@ -69,19 +73,36 @@ def client_main(url: str) -> None:
 
 
 def _timed(fn, spent: list[float], depth: list[int]):
-    """`fn` adding its wall time to spent[0] when no other timed call encloses it."""
+    """`fn` adding its thread CPU time to spent[0] when no other timed call encloses it
+    (CPU, not wall: another process taking the core does not count)."""
 
     def timed(*a, **k):
         depth[0] += 1
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         try:
             return fn(*a, **k)
         finally:
             depth[0] -= 1
             if depth[0] == 0:
-                spent[0] += time.perf_counter() - t0
+                spent[0] += time.thread_time() - t0
 
     return timed
+
+
+def _server_threads_cpu_s() -> float:
+    """CPU seconds of the SDK's server threads (tokio workers) so far (Linux /proc)."""
+    total, tick = 0, os.sysconf("SC_CLK_TCK")
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        comm = stat[stat.index("(") + 1 : stat.rindex(")")]
+        if comm.startswith("tokio"):
+            fields = stat[stat.rindex(")") + 2 :].split()
+            total += int(fields[11]) + int(fields[12])  # utime, stime
+    return total / tick
 
 
 def one_run(frames: int, live: bool, background: bool = False, every: bool = False) -> dict:
@@ -115,9 +136,9 @@ def one_run(frames: int, live: bool, background: bool = False, every: bool = Fal
             setattr(view.server, name, _timed(getattr(view.server, name), spent, depth))
         for name in ("_publish_state", "flush"):
             setattr(view, name, _timed(getattr(view, name), spent, depth))
-    c0, t0 = os.times(), time.perf_counter()
+    c0, t0, k0 = os.times(), time.perf_counter(), _server_threads_cpu_s()
     log = mission.run()
-    wall, c1 = time.perf_counter() - t0, os.times()
+    wall, c1, k1 = time.perf_counter() - t0, os.times(), _server_threads_cpu_s()
     cpu = (c1.user - c0.user) + (c1.system - c0.system)
     out = {"live": live, "success": log.success, "wall_s": round(wall, 3)}
     images = sum(rig.frames_returned().values())
@@ -129,9 +150,11 @@ def one_run(frames: int, live: bool, background: bool = False, every: bool = Fal
         n = max(1, sum(rig.frames_returned().values()))
         out["mission_thread_s"] = round(spent[0], 4)
         out["publisher_cpu_s"] = round(server.cpu_s, 4)
+        out["server_threads_cpu_s"] = round(k1 - k0, 4)
         out["ms_per_frame"] = {
             "mission_thread": round(1e3 * spent[0] / n, 3),
             "publisher_cpu": round(1e3 * server.cpu_s / n, 3),
+            "server_threads_cpu": round(1e3 * (k1 - k0) / n, 3),
         }
         out["dropped"] = server.dropped
         out["sent"] = sum(server.counts.values())
@@ -147,7 +170,7 @@ def one_run(frames: int, live: bool, background: bool = False, every: bool = Fal
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="2 runs each, 20 tracked frames")
+    ap.add_argument("--quick", action="store_true", help="3 runs each, 20 tracked frames")
     ap.add_argument("--repeats", type=int, default=3, help="runs with and without --live")
     ap.add_argument("--frames", type=int, default=30, help="tracked frames per mission")
     ap.add_argument(
@@ -159,7 +182,7 @@ def main() -> None:
     if args.client:
         client_main(args.client)
         return
-    repeats, frames = (2, 20) if args.quick else (args.repeats, args.frames)
+    repeats, frames = (3, 20) if args.quick else (args.repeats, args.frames)
     one_run(frames, False)  # warm-up, not counted: the first run pays the imports and caches
     runs = []
     for _ in range(repeats):
@@ -169,11 +192,13 @@ def main() -> None:
     cpu_on = statistics.median(r["cpu_ms_per_frame"] for r in runs if r["live"])
     off = statistics.median(r["frames_per_s"] for r in runs if not r["live"])
     on = statistics.median(r["frames_per_s"] for r in runs if r["live"])
-    # the live view's work (mission thread + publisher CPU) per frame over the frame time
-    # of the runs without it: what it would cost a mission on one core
-    frame_s = statistics.median(r["wall_s"] / r["frames"] for r in runs if not r["live"])
+    # the live view's CPU per frame (in the mission thread, the publisher thread and the
+    # server's threads) over the mission's CPU per frame without it
+    frame_cpu_s = statistics.median(r["cpu_ms_per_frame"] for r in runs if not r["live"]) / 1e3
     work = statistics.median(
-        (r["mission_thread_s"] + r["publisher_cpu_s"]) / r["frames"] for r in runs if r["live"]
+        (r["mission_thread_s"] + r["publisher_cpu_s"] + r["server_threads_cpu_s"]) / r["frames"]
+        for r in runs
+        if r["live"]
     )
     print(
         json.dumps(
@@ -189,9 +214,8 @@ def main() -> None:
                 "cost_percent": round(100 * (off - on) / off, 1),
                 "cpu_ms_per_frame": {"without_live": cpu_off, "with_live": cpu_on},
                 "cpu_cost_percent": round(100 * (cpu_on - cpu_off) / cpu_off, 1),
-                "live_work_ms_per_frame": round(1e3 * work, 3),
-                "frame_ms_without_live": round(1e3 * frame_s, 2),
-                "live_work_percent_of_frame_time": round(100 * work / frame_s, 1),
+                "live_cpu_ms_per_frame": round(1e3 * work, 3),
+                "live_cpu_percent_of_mission_cpu": round(100 * work / frame_cpu_s, 1),
                 "bound_percent": 10,
                 "runs": runs,
             },
