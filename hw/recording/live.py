@@ -19,7 +19,7 @@ running mission as it shows its recording.
 
 Bounded: each client gets at most `backlog` queued messages and loses the oldest when it
 falls behind (the mission never waits for a viewer); nothing is encoded for a topic nobody
-subscribes to. Publishing runs on the caller's thread (about 0.3 ms of CPU a frame shown,
+subscribes to. Publishing runs on the caller's thread (about 0.4 ms of CPU a frame shown,
 with its camera info and /tf: benchmarks/bench_live.py), or with ``background=True`` on a publisher
 thread behind a bounded queue (the emulated rig's camera threads, whose timing matters).
 The rates are on the wall clock: they bound what a viewer is sent, never what the
