@@ -634,19 +634,28 @@ class LiveRig(RigWrapper):
             self.server.submit(self._send_log, new)
 
     def _send_log(self, new: dict[str, list]) -> None:
-        """(publisher thread) the log's new records (frozen dataclasses)."""
+        """(publisher thread) the log's new records (frozen dataclasses), in stamp order
+        (a flush holds the phase that ended and the frames before it)."""
         s = self.server
+        out = []  # (stamp_s, order, publish, args)
         for t in new["transitions"]:
-            s.publish_phase(t.target if t.target is not None else "END", t.stamp_s)
+            phase = t.target if t.target is not None else "END"
+            out.append((t.stamp_s, len(out), s.publish_phase, (phase, t.stamp_s)))
         for d in new["scan_detections"]:
             ns, rgba = ("chosen", CHOSEN_RGBA) if d.chosen else ("scan", SCAN_RGBA)
-            s.publish_detection(d.camera, d.stamp_s, d.center_px, ns, rgba)
+            args = (d.camera, d.stamp_s, d.center_px, ns, rgba)
+            out.append((d.stamp_s, len(out), s.publish_detection, args))
         for d in new["detections"]:
-            s.publish_target(d.stamp_s, d.position_robot_m, topics.BASE, "detection", CHOSEN_RGBA)
+            args = (d.stamp_s, d.position_robot_m, topics.BASE, "detection", CHOSEN_RGBA)
+            out.append((d.stamp_s, len(out), s.publish_target, args))
         for t, stamps in new["track"]:
             for cam, stamp_s in stamps.items():
-                s.publish_detection(cam, stamp_s, t.center_px[cam], "track", TRACK_RGBA)
-            s.publish_target(t.stamp_s, t.position_world_m, topics.WORLD, "track", TRACK_RGBA)
+                args = (cam, stamp_s, t.center_px[cam], "track", TRACK_RGBA)
+                out.append((t.stamp_s, len(out), s.publish_detection, args))
+            args = (t.stamp_s, t.position_world_m, topics.WORLD, "track", TRACK_RGBA)
+            out.append((t.stamp_s, len(out), s.publish_target, args))
+        for _, _, publish, args in sorted(out, key=lambda x: x[:2]):
+            publish(*args)
 
 
 def attach_live(

@@ -589,7 +589,8 @@ def test_a_mission_seen_live_shows_its_phases_and_track(tmp_path):
     from synth.sim_rig import SimRig
 
     sim = SimRig("flat", "320x240", seed=0)
-    rig, server = attach_live(sim.rig_view(), 0)
+    # every frame shown: which frames a wall-clock cap shows depends on the machine's speed
+    rig, server = attach_live(sim.rig_view(), 0, max_frame_hz=None)
 
     async def run():
         async with FoxgloveClient(server.url) as client:
@@ -609,12 +610,13 @@ def test_a_mission_seen_live_shows_its_phases_and_track(tmp_path):
     assert log.success, log.reason
     expected = [t.target if t.target is not None else "END" for t in log.transitions]
     assert [m.data for _, m in msgs["/mission/phase"]] == expected
-    # the track steps whose frames were shown (at most 15 a camera a second), in order
+    # every track step, in order
     shown = [
         (m.pose.position.x, m.pose.position.y, m.pose.position.z)
         for _, m in msgs["/mission/target"]
         if m.ns == "track"
     ]
     steps = iter(tuple(t.position_world_m) for t in log.track)
-    assert shown and all(p in steps for p in shown), "track markers not the log's, in order"
+    assert len(shown) == len(log.track) > 0
+    assert all(p in steps for p in shown), "track markers not the log's, in order"
     assert msgs["/left/image/compressed"] and msgs["/joint_states"] and msgs["/pose_estimate"]
