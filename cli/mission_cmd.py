@@ -164,6 +164,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     from cli.mission_rig import add_rig_options  # --rig-config, --truth (hardware rig)
 
     add_rig_options(p)
+    from cli.live_option import add_live_option  # --live [PORT]: Foxglove
+
+    add_live_option(p)
     p.set_defaults(func=run, _sim_defaults={d: p.get_default(d) for d in SIM_ONLY})
 
 
@@ -209,7 +212,14 @@ def run(args: argparse.Namespace) -> int:
         mrig, out = _sim_rig(args)
     try:
         doc = run_mission(
-            mrig, cfg, out, fail_eye=fail_eye, record=args.record, around=_around(args)
+            mrig,
+            cfg,
+            out,
+            fail_eye=fail_eye,
+            record=args.record,
+            around=_around(args),
+            live_port=args.live,
+            on_live=lambda url: print(f"live: {url} (Foxglove: open a WebSocket connection)"),
         )
     except PlanError as exc:
         raise CliError(f"--roi-deg {args.roi_deg}: {exc}") from None

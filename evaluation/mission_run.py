@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from control.mission import Mission, MissionConfig
+from evaluation.errors import InputError
 from evaluation.faults import BlackEye
 from evaluation.figures import stats
 from evaluation.mission_rigs import MissionRig
@@ -96,24 +97,41 @@ def run_mission(
     fail_eye: tuple[str, float] | None = None,
     record: bool = False,
     around: Callable[[Callable[[], str]], AbstractContextManager] | None = None,
+    live_port: int | None = None,
+    on_live: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run the mission on `mrig` with `cfg`, write OUT/mission.json, telemetry.csv and
     report.html, and return the mission document (module doc). `fail_eye` (camera, T s
     of mission time) blackens that eye from T on; `record` records every capture under
     OUT/frames; `around(status)` is entered around the mission (e.g. a progress line
-    printing `status()`, SIGTERM handling). Raises PlanError, having written nothing and
-    closed the rig, when the search cannot be planned."""
+    printing `status()`, SIGTERM handling); `live_port` (None: off) serves the run to
+    Foxglove on 127.0.0.1 (hw.recording.live, the outermost wrapper) and tells
+    `on_live(url)` where. Raises PlanError, having written nothing and closed the rig,
+    when the search cannot be planned, and InputError when the live port cannot be served."""
     out = Path(out)
     t_wall = time.perf_counter()
     base = mrig.rig
+    live = None
     try:
         plan_check(mrig, cfg)
         rig, recorder, keeper = _wrap(mrig, fail_eye, out / "frames" if record else None)
-        mission = Mission(rig_view(keeper), cfg)
+        driven = keeper
+        if live_port is not None:
+            from hw.recording.live import attach_live
+
+            try:
+                driven, live = attach_live(keeper, live_port)
+            except OSError as exc:
+                raise InputError(f"--live {live_port}: {exc}") from None
+            if on_live is not None:
+                on_live(live.url)
+        mission = Mission(rig_view(driven), cfg)
     except BaseException:
         base.close()
         raise
     keeper.follow(mission.log)
+    if live is not None:
+        driven.follow(mission.log)
 
     def status() -> str:
         done = "/".join(p.phase for p in mission.log.phases) or "-"
@@ -140,6 +158,8 @@ def run_mission(
         stopped_by, log = getattr(exc, "signal_name", "SIGINT"), mission.log
         log.success, log.reason = False, f"interrupted by {stopped_by}"
     finally:
+        if live is not None:
+            driven.close_live()  # the last phase sent, the server stopped
         rig_s = rig.now_s()
         try:
             health = {d: h.ok for d, h in base.health().items()}

@@ -620,3 +620,48 @@ def test_a_mission_seen_live_shows_its_phases_and_track(tmp_path):
     assert len(shown) == len(log.track) > 0
     assert all(p in steps for p in shown), "track markers not the log's, in order"
     assert msgs["/left/image/compressed"] and msgs["/joint_states"] and msgs["/pose_estimate"]
+
+
+@pytest.mark.slow
+def test_chameleon_mission_live_serves_the_run(tmp_path):
+    """`chameleon mission --live 0` prints its server's URL before the mission starts; a
+    client sees the phases and both cameras while it runs, and the mission writes its file."""
+    import time
+
+    out = tmp_path / "m"
+    cmd = [sys.executable, "-m", "cli.main", "mission", "--live", "0", "--frames", "400"]
+    cmd += ["--no-progress", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        url, end = None, time.monotonic() + 120
+        while url is None and time.monotonic() < end and proc.poll() is None:
+            line = proc.stdout.readline()
+            if line.startswith("live: "):
+                url = line.split()[1]
+        assert url is not None and url.startswith("ws://127.0.0.1:"), "no live line"
+
+        async def watch():
+            async with FoxgloveClient(url) as client:
+                await client.subscribe_all()
+                await client.receive(
+                    lambda m: (
+                        any(x.data == "TRACK" for _, x in m["/mission/phase"])
+                        and m["/left/image/compressed"]
+                        and m["/right/image/compressed"]
+                    ),
+                    timeout_s=120,
+                )
+                return client.messages
+
+        msgs = asyncio.run(watch())
+        proc.stdout.read()
+        assert proc.wait(timeout=300) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    # the phases seen (from when the client joined) are the mission's, in its order
+    order = ["SEARCH", "ALIGN", "ZOOM", "TRACK", "END"]
+    seen = [m.data for _, m in msgs["/mission/phase"]]
+    assert seen == sorted(seen, key=order.index) and "TRACK" in seen
+    assert json.loads((out / "mission.json").read_text())["outcome"] == "success"
