@@ -18,7 +18,7 @@ from cli.main import CliError
 
 
 def register_rig(dev: argparse._SubParsersAction) -> None:
-    from cli.sim_options import HelpFormatter, seed_type
+    from cli.sim_options import TARGET_XYZ_HELP, HelpFormatter, seed_type
 
     p = dev.add_parser(
         "rig",
@@ -54,8 +54,8 @@ def register_rig(dev: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--target-xyz",
         default=None,
-        help="target start X,Y world metres (default: the scene's; a Z is ignored: it rests "
-        "on the terrain)",
+        help=TARGET_XYZ_HELP + " (default: the scene's); a Z is replaced by the height at "
+        "which it rests there; it then moves at --target-speed-m-s and stops at an object",
     )
     p.add_argument("--target-speed-m-s", type=float, default=0.15, help="target speed (m/s)")
     p.add_argument(
@@ -74,7 +74,7 @@ def register_rig(dev: argparse._SubParsersAction) -> None:
 
 def run_rig(args: argparse.Namespace) -> int:
     from cli.emulate_cmd import _ready, _Signals
-    from cli.sim_options import check_in_world, parse_numbers
+    from cli.sim_options import target_on_ground
     from synth.emulators.rig import EmulatedRig
     from synth.scene import SceneError
 
@@ -94,10 +94,14 @@ def run_rig(args: argparse.Namespace) -> int:
     if not 1 <= args.jpeg_quality <= 100:
         raise CliError(f"--jpeg-quality must be 1..100, got {args.jpeg_quality}")
     xyz = None
-    if args.target_xyz is not None:
-        xyz = parse_numbers(args.target_xyz, "--target-xyz", (2, 3), "X,Y[,Z] (metres)")
-        check_in_world(xyz[:2], "--target-xyz")
-        xyz = (*xyz[:2], 0.0)
+    if args.target_xyz is not None:  # on the ground at X,Y, clear of every object
+        from synth.scene import compile_scene, load_scene
+
+        try:
+            compiled = compile_scene(load_scene(args.scene), args.seed)
+        except SceneError as exc:
+            raise CliError(str(exc)) from None
+        xyz = target_on_ground(compiled, args.target_xyz)
     from cli.out_dir import check_out_dir
 
     directory = check_out_dir(args.dir, flag="--dir", example="renders/emulated_rig")

@@ -234,6 +234,12 @@ class EmulatedRig:
         h = math.radians(target_heading_deg)
         self._target_start = start
         self._target_vel = target_speed_m_s * np.array([math.cos(h), math.sin(h)])
+        from synth.placement import stop_at_objects
+
+        # the target stops where its straight path first meets an object
+        self._target_xy = stop_at_objects(
+            self.scene, lambda t: tuple(self._target_start[:2] + self._target_vel * t)
+        )
         self.target_speed_m_s = float(target_speed_m_s)
         self.target_heading_deg = float(target_heading_deg)
         self._target_t0: float | None = None  # monotonic time of the first exposure served
@@ -426,7 +432,7 @@ class EmulatedRig:
             dt = 0.0
         else:
             dt = max(0.0, t_mono - self._target_t0)
-        x, y = self._target_start[:2] + self._target_vel * dt
+        x, y = self._target_xy(dt)
         return np.asarray(target_rest_position(self.scene, float(x), float(y)), float)
 
     # -- rendering ----------------------------------------------------------------------

@@ -196,11 +196,6 @@ TIMING_CALLS = {c for c in FIGURE_CALLS if c.startswith("statistics.")}
 FIGURE_NAMES = re.compile(
     r"^_?(stat|stats|summary|summarise|summarize|rms|angle_deg|\w+_error(_\w+)?)$"
 )
-#: cli modules another change of issue 18 empties (the mission's scoring): each entry says
-#: which; delete it once that change is in
-PENDING = {"mission_rig.py": "helper 'mission' moves its _stats into evaluation"}
-
-
 def _dotted(node: ast.AST, names: dict[str, str]) -> str | None:
     """The dotted name a call's function resolves to through the module's imports."""
     parts = []
@@ -247,8 +242,6 @@ def figure_computations(source: str, bench: bool = False) -> list[str]:
 def test_no_cli_module_computes_a_figure():
     bad = {}
     for path in sorted((ROOT / "cli").glob("*.py")):
-        if path.name in PENDING:
-            continue
         hits = figure_computations(path.read_text(), bench=path.name.startswith("bench_"))
         if hits:
             bad[path.name] = hits
