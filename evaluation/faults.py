@@ -36,9 +36,6 @@ class BlackEye(RigWrapper):
         super().__init__(rig)
         self.side, self.from_s = side, from_s
 
-    capture = Rig.capture  # through frame() below, not the inner rig's capture
-    capture_pair = Rig.capture_pair
-
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
         f = self.inner.frame(camera, timeout_s)
         if camera == self.side and f.stamp_s >= self.from_s:

@@ -4,8 +4,9 @@ frames by stamp (the emulated rig's) and for the document's frame counts; `Missi
 shifts the rig's clock so that the mission's times run from its start (a hardware rig's
 clock is the machine's monotonic clock).
 
-Both go through `frame()` for `capture()` and `capture_pair()` (Rig's own helpers), so a
-wrapper inside them sees every frame the mission takes.
+Each overrides `frame()` alone: `capture()` and `capture_pair()` are Rig's own helpers,
+built on `frame()` for every wrapper (hw.interface.RigWrapper forwards only the
+primitives), so a wrapper inside them sees every frame the mission takes.
 """
 
 from __future__ import annotations
@@ -36,9 +37,6 @@ class FrameLog(RigWrapper):
         self.frames: list[tuple[str, int, float, float]] = []
         self.first: tuple[str, int, np.ndarray] | None = None
 
-    capture = Rig.capture  # through frame() below
-    capture_pair = Rig.capture_pair
-
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
         f = self.inner.frame(camera, timeout_s)
         self.frames.append((f.camera, f.seq, f.stamp_s, f.joints_age_s))
@@ -63,9 +61,6 @@ class MissionClock(RigWrapper):
     def __init__(self, inner: Rig, origin_s: float):
         super().__init__(inner)
         self.origin_s = float(origin_s)
-
-    capture = Rig.capture  # through frame() below
-    capture_pair = Rig.capture_pair
 
     def now_s(self) -> float:
         return self.inner.now_s() - self.origin_s

@@ -114,6 +114,7 @@ class FrameKeeper(RigWrapper):
     def frame(self, camera: str, timeout_s: float = 1.0) -> Frame:
         return self._keep(self.inner.frame(camera, timeout_s))
 
+    # captures go to the inner rig whole, so a Recorder inside records them as captures
     def capture(self, cameras=SIDES, timeout_s: float = 1.0) -> dict[str, Frame]:
         return {c: self._keep(f) for c, f in self.inner.capture(cameras, timeout_s).items()}
 
