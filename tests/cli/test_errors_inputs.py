@@ -48,7 +48,7 @@ def test_mission_frames_are_bounded(capsys, out):
     )
 
 
-@pytest.mark.parametrize("cmd", ["render", "mission"])
+@pytest.mark.parametrize("cmd", ["render"])  # a still render keeps a Z as given
 def test_a_target_under_the_ground_is_refused_with_the_terrain_height(cmd, capsys, out):
     from synth.scene import compile_scene, load_scene
 
@@ -59,6 +59,17 @@ def test_a_target_under_the_ground_is_refused_with_the_terrain_height(cmd, capsy
         [cmd, "--scene", "sand", "--target-xyz", "0,0,-50"],
         ["--target-xyz 0,0,-50", "under the ground", f"Z = {ground:.3f} m", "give Z >="],
     )
+
+
+def test_the_missions_target_rests_on_the_ground_whatever_z_says(capsys, tmp_path):
+    # the mission's target moves on the ground: Z = 0 on sand (under it) is replaced by the
+    # resting height, with a note, not refused
+    from cli.main import main
+
+    args = ["mission", "--scene", "sand", "--target-xyz", "5,1,0", "--frames", "3"]
+    assert main([*args, "--no-progress", "--out", str(tmp_path / "m")]) in (0, 1)
+    err = capsys.readouterr().err
+    assert "note: --target-xyz Z = 0 m replaced by" in err and "give X,Y alone" in err
 
 
 def test_tilt_170_is_refused(capsys, out):
