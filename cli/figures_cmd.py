@@ -37,6 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--root", default=".", help="the repository whose docs/results.json is written or checked"
     )
     p.add_argument("--check", action="store_true", help="check the docs against the file only")
+    p.add_argument(
+        "--requote",
+        action="store_true",
+        help="rewrite the figures README.md and docs/ quote (<!--fig NAME-->) from the file",
+    )
     p.set_defaults(func=run)
 
 
@@ -48,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         check_docs,
         put_group,
         read_results,
+        requote_docs,
         stamp,
         write_results,
     )
@@ -59,11 +65,15 @@ def run(args: argparse.Namespace) -> int:
         doc = read_results(root / RESULTS_JSON)
     except (ValueError, OSError) as exc:
         raise CliError(f"{root / RESULTS_JSON}: {exc}; remove it to measure anew") from None
+    # every page but docs/results.md, which is the file's own rendering
+    docs = [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
+    docs = [p for p in docs if p != root / RESULTS_MD and p.is_file()]
+    if args.requote:
+        for p in requote_docs(docs, doc):
+            print(f"requoted {p}")
+        return 0
     if args.check:
-        # every page but docs/results.md, which is the file's own rendering
-        docs = [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
-        docs = [p for p in docs if p != root / RESULTS_MD]
-        problems = check_docs([p for p in docs if p.is_file()], doc)
+        problems = check_docs(docs, doc)
         for p in problems:
             print(f"  {p}", file=sys.stderr)
         if problems:

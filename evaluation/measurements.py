@@ -81,5 +81,76 @@ def measure_mission(quick: bool = False, progress: Callable[[str], None] = print
     return figures
 
 
+#: the budget's figures and their units (budget.json `sources.CASE.FIGURE`)
+BUDGET_FIGURES = {
+    "bearing_deg": ("deg", 3),
+    "range_pct": ("%", 2),
+    "world_m": ("m", 3),
+    "filter_px": ("px", 2),
+    "refined_px": ("px", 2),
+    "world_after_drive_m": ("m", 3),
+}
+
+
+def measure_budget(quick: bool = False, progress: Callable[[str], None] = print) -> list[Figure]:
+    """The error budget of the realistic profile on sand (`chameleon budget`): each
+    source alone, none, all; rms and max of each figure over the trials."""
+    args = ["budget", "--scene", "sand", "--trials", "2" if quick else "10"]
+    command = "chameleon " + " ".join(args)
+    progress(f"figures: {command}")
+    with tempfile.TemporaryDirectory(prefix="chameleon-figures-") as tmp:
+        proc = run_command([*args, "--out", tmp])
+        if proc.returncode != 0:
+            raise RuntimeError(f"{command} exited {proc.returncode}: {proc.stderr}")
+        doc = json.loads((Path(tmp) / "budget.json").read_text())
+    out = []
+    for case, figs in doc["sources"].items():
+        for key, (unit, digits) in BUDGET_FIGURES.items():
+            rec = figs.get(key) or {}
+            for stat in ("rms", "max"):
+                v = rec.get(stat)
+                if isinstance(v, (int, float)):
+                    name = f"budget.sand.{doc['profile']}.{case}.{key}_{stat}"
+                    out.append(Figure(name, float(v), unit, doc["profile"], command, digits))
+    return out
+
+
+def run_benchmark(script: str, quick: bool) -> tuple[dict, str]:
+    """(the JSON document a benchmarks/ script prints, the command that ran it)."""
+    args = [f"benchmarks/{script}", *(["--quick"] if quick else [])]
+    proc = subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True)
+    command = "python " + " ".join(args)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{command} exited {proc.returncode}: {proc.stderr[-2000:]}")
+    return json.loads(proc.stdout), command
+
+
+def measure_live(quick: bool = False, progress: Callable[[str], None] = print) -> list[Figure]:
+    """What `--live` costs the simulated mission (benchmarks/bench_live.py)."""
+    progress("figures: python benchmarks/bench_live.py")
+    doc, command = run_benchmark("bench_live.py", quick)
+    fps = doc["frames_per_s"]
+    return [
+        Figure("live.mission_fps_without", fps["without_live"], "frames/s", "ideal", command, 1),
+        Figure("live.mission_fps_with", fps["with_live"], "frames/s", "ideal", command, 1),
+        Figure("live.cost_pct", doc["cost_percent"], "%", "ideal", command, 1),
+        Figure(
+            "live.own_cpu_ms_per_frame", doc["live_cpu_ms_per_frame"], "ms", "ideal", command, 2
+        ),
+        Figure(
+            "live.own_cpu_pct_of_mission",
+            doc["live_cpu_percent_of_mission_cpu"],
+            "%",
+            "ideal",
+            command,
+            1,
+        ),
+    ]
+
+
 #: group name -> its measuring run
-GROUPS: dict[str, Callable[..., list[Figure]]] = {"mission": measure_mission}
+GROUPS: dict[str, Callable[..., list[Figure]]] = {
+    "mission": measure_mission,
+    "budget": measure_budget,
+    "live": measure_live,
+}

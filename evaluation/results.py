@@ -195,3 +195,23 @@ def check_docs(paths: list[Path], doc: dict) -> list[str]:
                     f"{_NOT_A_FIGURE} if it is a setting)"
                 )
     return problems
+
+
+def requote_docs(paths: list[Path], doc: dict) -> list[Path]:
+    """Rewrite every ``<!--fig NAME-->TEXT<!--/fig-->`` mark whose figure the results file
+    has to the file's text (after a new measuring run); returns the pages changed. Marks
+    naming no figure are left for `check_docs` to report."""
+    figs = all_figures(doc)
+
+    def quote(m: re.Match) -> str:
+        f = figs.get(m.group(1))
+        return m.group(0) if f is None else f"<!--fig {m.group(1)}-->{f.text()}<!--/fig-->"
+
+    changed = []
+    for path in paths:
+        text = path.read_text()
+        new = _MARK.sub(quote, text)
+        if new != text:
+            write_text_atomic(path, new)
+            changed.append(path)
+    return changed

@@ -181,7 +181,7 @@ class Recorder(RigWrapper):
         write_capture(self.out / name, frames, self.header, truths)
         # one write of one short line to a file opened for appending: a line is whole or
         # cut short, never interleaved, and the cost stays the same for every capture
-        self._index.write((json.dumps({"capture": name}) + "\n").encode())
+        self._index.write((json.dumps({"capture": name}, allow_nan=False) + "\n").encode())
         self.count += 1
 
     def close(self) -> None:

@@ -29,7 +29,12 @@ def bind_to_parent() -> None:
     process dies: through Linux's parent-death signal where there is one, and a daemon
     thread that polls the parent's pid every `POLL_S` s everywhere (a parent-death signal
     follows the thread that started the worker, not the process)."""
-    parent = os.getppid()
+    import multiprocessing
+
+    # the pid of the process that started this one (multiprocessing knows it even when that
+    # process died before this line ran, where getppid() would already name its reaper)
+    started_by = multiprocessing.parent_process()
+    parent = started_by.pid if started_by is not None else os.getppid()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform.startswith("linux"):
         try:

@@ -12,6 +12,7 @@ from evaluation.results import (
     check_docs,
     put_group,
     read_results,
+    requote_docs,
     write_results,
 )
 
@@ -83,3 +84,16 @@ def test_mission_figures_read_mission_json():
     assert figs["m.tracking.refined_px_rms"].text() == "0.39 px"
     assert "m.tracking.world_m_rms" not in figs  # no figure where the file has none
     assert figs["m.speed_rig_per_wall"].profile == "realistic"
+
+
+def test_requote_rewrites_marks_to_the_files_values(tmp_path):
+    page = tmp_path / "p.md"
+    page.write_text(
+        "a <!--fig bench.frame_ms-->12.0 ms<!--/fig--> b <!--fig gone-->1 m<!--/fig-->\n"
+    )
+    assert requote_docs([page], _doc()) == [page]
+    assert page.read_text() == (
+        "a <!--fig bench.frame_ms-->11.0 ms<!--/fig--> b <!--fig gone-->1 m<!--/fig-->\n"
+    )
+    assert requote_docs([page], _doc()) == []  # nothing more to change
+    assert check_docs([page], _doc()) == [f"{page}:1: figure gone is not in the results file"]

@@ -148,7 +148,7 @@ def _pool_workers(pid: int) -> set[int]:
 def test_validate_and_experiment_workers_die_with_their_parent(command, cfg, tmp_path):
     if command == "validate":
         dset = tmp_path / "set"
-        args = ["dataset", *ARGS, "--config", str(cfg), "--count", "16", "--out", str(dset)]
+        args = ["dataset", *ARGS, "--config", str(cfg), "--count", "24", "--out", str(dset)]
         assert main(args) == 0
         args = ["validate", str(dset), "--workers", "2", "--out", str(tmp_path / "v.json")]
     else:
@@ -170,7 +170,7 @@ def test_validate_and_experiment_workers_die_with_their_parent(command, cfg, tmp
         workers = _pool_workers(proc.pid)
         time.sleep(0.05)
     assert len(workers) == 2, "the run never had two workers"
-    time.sleep(2.0)  # at work, past their start-up
+    # killed at once, while the workers may still be starting: they must go all the same
     assert proc.poll() is None, "the run ended before it could be killed"
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()

@@ -13,7 +13,7 @@ def test_default_mission_succeeds_under_realistic(scene, tmp_path, capsys):
     assert main(["mission", "--scene", scene, "--frames", "30", "--out", str(tmp_path)]) == 0
     d = json.loads((tmp_path / "mission.json").read_text())
     ev = d["evaluation"]
-    assert d["mission"]["success"] and ev["realism"] == "realistic"
+    assert d["mission"]["success"] and d["rig"]["realism"] == "realistic"
     t = ev["tracking"]
     for k in ("filter_px", "refined_px", "gaze_deg", "world_m"):
         assert set(t[k]) >= {"rms", "max"} and t[k]["rms"] > 0
