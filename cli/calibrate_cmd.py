@@ -223,8 +223,9 @@ def _step_report(run) -> list[dict]:
 
 
 def _run_sim(args, steps: list[float], out: Path, board) -> int:
+    from evaluation.calibration import score_steps
     from hw.spec import SpecError
-    from perception.calibration import calibrate_camera, distortion_shift_px
+    from perception.calibration import calibrate_camera
     from synth.calibration_board import BoardMover, BoardRig, CheckerboardSpec, board_scene
     from synth.ground_truth import TruthRequest
     from synth.sim_rig import SimRig
@@ -272,34 +273,7 @@ def _run_sim(args, steps: list[float], out: Path, board) -> int:
             print(f"chameleon calibrate: failed: {exc}", file=sys.stderr)
             return 1
         rows = _step_report(run)
-        for row, s in zip(rows, run.steps, strict=True):
-            seqs = [v.seq for v in run.views[s.focal_mm]]
-            truths = [sim.truth((args.camera, q)) for q in seqs]
-            true = truths[-1].intrinsics
-            nominal = run.believed[s.focal_mm]
-            size = (s.width, s.height)
-
-            def errors(fx, fy, cx, cy, dist, true=true, size=size):
-                return {
-                    "fx_rel": fx / true.fx - 1.0,
-                    "fy_rel": fy / true.fy - 1.0,
-                    "cx_px": cx - true.cx,
-                    "cy_px": cy - true.cy,
-                    "dist_px": distortion_shift_px(true.K, dist, true.dist, size),
-                }
-
-            row["truth"] = {
-                "fx": true.fx,
-                "fy": true.fy,
-                "cx": true.cx,
-                "cy": true.cy,
-                "dist": list(true.dist),
-                "focal_mm": true.focal_mm,
-            }
-            row["error"] = errors(s.fx, s.fy, s.cx, s.cy, s.dist)
-            row["nominal_error"] = errors(
-                nominal.fx, nominal.fy, nominal.cx, nominal.cy, nominal.dist
-            )
+        score_steps(run, rows, args.camera, sim.truth)
     finally:
         sim.close()
     report = {

@@ -68,7 +68,10 @@ def T_world_model(obj: dict) -> np.ndarray:
 
 def _dumps(doc: dict) -> str:
     """JSON with one entry (an image, a model) per line, as the BOP toolkit writes it."""
-    rows = [f"{json.dumps(k, allow_nan=False)}: {json.dumps(v, allow_nan=False)}" for k, v in doc.items()]
+    rows = [
+        f"{json.dumps(k, allow_nan=False)}: {json.dumps(v, allow_nan=False)}"
+        for k, v in doc.items()
+    ]
     return "{\n  " + ",\n  ".join(rows) + "\n}\n"
 
 

@@ -196,6 +196,8 @@ TIMING_CALLS = {c for c in FIGURE_CALLS if c.startswith("statistics.")}
 FIGURE_NAMES = re.compile(
     r"^_?(stat|stats|summary|summarise|summarize|rms|angle_deg|\w+_error(_\w+)?)$"
 )
+
+
 def _dotted(node: ast.AST, names: dict[str, str]) -> str | None:
     """The dotted name a call's function resolves to through the module's imports."""
     parts = []
