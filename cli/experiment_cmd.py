@@ -42,8 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--address", default=None, help="Ray cluster address (with --executor ray)")
     add_realism_option(p, "ideal")  # recorded in experiment.json
+    from cli.mission_rig import add_rig_options  # --rig-config, --truth: a hardware rig
+
+    add_rig_options(p)
     p.add_argument("--out", default="renders/experiment", help="output directory")
     p.set_defaults(func=run)
+    p.set_defaults(_defaults={d: p.get_default(d) for d in SIM_ONLY})
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not modes or any(m not in MODES for m in modes):
         raise CliError(f"--modes takes {', '.join(MODES)}, got {args.modes!r}")
+    if args.truth is not None and args.rig_config is None:
+        raise CliError("--truth scores trials on a hardware rig: give --rig-config too")
+    if args.rig_config is not None:
+        return _run_on_rig(args, modes)
     load_realism_arg(args.realism)  # a bad profile is named before any trial runs
     check_out_dir(args.out)
     doc = search_experiment(
@@ -108,3 +116,44 @@ def _print(summary: dict) -> None:
             "negative / synchronous: "
             + ", ".join(f"{k} {v:.2f}" for k, v in r.items() if v is not None)
         )
+
+
+#: the simulator's options, refused on a hardware rig where they cannot act
+SIM_ONLY = ("scenes", "seed", "realism", "workers", "executor", "address")
+
+
+def _run_on_rig(args: argparse.Namespace, modes: list[str]) -> int:
+    """The experiment on the hardware rig of --rig-config (evaluation.experiment)."""
+    import sys
+
+    from cli.mission_rig import open_mission_rig
+    from cli.sim_options import check_out_dir
+    from evaluation.experiment import rig_experiment
+    from hw.errors import RigError
+
+    for dest in SIM_ONLY:
+        if getattr(args, dest) != args._defaults[dest]:
+            flag = "--" + dest.replace("_", "-")
+            raise CliError(
+                f"{flag} acts on the simulator only; on a hardware rig (--rig-config) the "
+                "target stands where it stands: leave it out"
+            )
+    check_out_dir(args.out)
+    try:
+        mrig = open_mission_rig(args)
+    except RigError as exc:
+        print(f"the rig is not ready: device {exc.device}: {exc.message}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        raise CliError(f"--rig-config {args.rig_config}: cannot open a device: {exc}") from None
+    doc = rig_experiment(
+        args.out,
+        mrig,
+        modes,
+        trials=args.trials,
+        budget_s=args.budget_s,
+        progress=lambda m: print(f"  {m}", file=sys.stderr, flush=True),
+    )
+    _print(doc)
+    print(f"wrote {args.out}/experiment.json, experiment.png, report.html")
+    return 0

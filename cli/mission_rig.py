@@ -32,15 +32,15 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--rig-config",
         default=None,
-        help="run on the hardware rig this TOML config describes (see README: Hardware) "
-        "instead of the simulator; the simulator's options (--scene, --seed, --resolution, "
-        "--realism, --backend, --preset, --rig, --target-*) are then refused",
+        help="run on the hardware rig this TOML config describes "
+        "(docs/formats/rig-config.md) instead of the simulator; the options that act on "
+        "the simulator only are then refused, naming the flag",
     )
     p.add_argument(
         "--truth",
         default=None,
-        help="with --rig-config: score the mission against the truth `chameleon emulate rig "
-        "--dir DIR` records (give that DIR)",
+        help="with --rig-config: score against the truth `chameleon emulate rig --dir DIR` "
+        "records (give that DIR)",
     )
 
 

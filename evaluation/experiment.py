@@ -76,6 +76,42 @@ def placements(compiled, n: int, seed: int) -> list[dict]:
     return out
 
 
+def trial_row(scene: str, mode: str, placement: dict, log) -> dict:
+    """One search-only mission's row (docs/formats/experiment.md) from its log, the
+    bearing error left None (`detection_bearing_error_deg` fills it where there is truth)."""
+    tot = log.search_totals()
+    return {
+        "scene": scene,
+        "mode": mode,
+        "placement": placement,
+        "detected": bool(tot["detected"]),
+        "time_to_detect_s": tot["time_to_detect_s"],
+        "body_rotations": tot["body_rotations"],
+        "neck_rotations": tot["neck_rotations"],
+        "eye_rotations": tot["eye_rotations"],
+        "images": tot["images"],
+        "rotations": tot["body_rotations"] + tot["neck_rotations"] + tot["eye_rotations"],
+        "servo_travel_deg": tot["neck_travel_deg"] + tot["eye_travel_deg"],
+        "body_travel_deg": tot["body_travel_deg"],
+        "vantage_shifts": tot["vantage_shifts"],
+        "bearing_error_deg": None,
+    }
+
+
+def detection_bearing_error_deg(log, truths) -> float | None:
+    """The detection's bearing error (deg, `figures.bearing_error`'s angle) against the
+    truth of its frame (`truths.get(camera, stamp_s, seq)`), None without one."""
+    det = log.detection
+    if det is None:
+        return None
+    t = truths.get(det.camera, det.stamp_s, det.seq)
+    if t is None or not t.target.visible:
+        return None
+    return bearing_error(
+        det.azimuth_rad, det.elevation_rad, t.target.azimuth_rad, t.target.elevation_rad
+    ).angle_deg
+
+
 def run_trial(task: dict) -> dict:
     """One search-only mission's row; `task`: scene, mode, placement, seed, budget_s and
     realism (a RealismProfile)."""
@@ -93,31 +129,9 @@ def run_trial(task: dict) -> dict:
             search_mode=task["mode"], search_only=True, search_budget_s=task["budget_s"]
         )
         log = Mission(rig.rig_view(), cfg).run()
+        row = trial_row(task["scene"], task["mode"], task["placement"], log)
         truths = FrameTruths.from_sim(rig, log)
-        tot = log.search_totals()
-        row = {
-            "scene": task["scene"],
-            "mode": task["mode"],
-            "placement": task["placement"],
-            "detected": bool(tot["detected"]),
-            "time_to_detect_s": tot["time_to_detect_s"],
-            "body_rotations": tot["body_rotations"],
-            "neck_rotations": tot["neck_rotations"],
-            "eye_rotations": tot["eye_rotations"],
-            "images": tot["images"],
-            "rotations": tot["body_rotations"] + tot["neck_rotations"] + tot["eye_rotations"],
-            "servo_travel_deg": tot["neck_travel_deg"] + tot["eye_travel_deg"],
-            "body_travel_deg": tot["body_travel_deg"],
-            "vantage_shifts": tot["vantage_shifts"],
-            "bearing_error_deg": None,
-        }
-        det = log.detection
-        if det is not None:
-            t = truths.get(det.camera, det.stamp_s, det.seq)
-            if t is not None and t.target.visible:
-                row["bearing_error_deg"] = bearing_error(
-                    det.azimuth_rad, det.elevation_rad, t.target.azimuth_rad, t.target.elevation_rad
-                ).angle_deg
+        row["bearing_error_deg"] = detection_bearing_error_deg(log, truths)
         return row
     finally:
         rig.close()
@@ -284,7 +298,6 @@ def search_experiment(
 ) -> dict:
     """Run the experiment and write OUT/experiment.json (the returned document),
     OUT/experiment.png and OUT/report.html. `realism`: a preset's name or a profile file."""
-    from evaluation.report_html import experiment_report
     from synth.realism.profile import load_realism
 
     profile = load_realism(realism)
@@ -305,10 +318,96 @@ def search_experiment(
         "rows": rows,
         "benchmark": {"wall_s": wall, "executor": executor, "workers": workers},
     }
-    out = Path(out)
+    _write(Path(out), doc)
+    return doc
+
+
+def _write(out: Path, doc: dict) -> None:
+    """OUT/experiment.json, experiment.png and report.html of a finished experiment."""
+    from evaluation.report_html import experiment_report
+
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "experiment.json", json.dumps(doc, indent=1, allow_nan=False) + "\n")
-    png = plot_png(summary)
+    png = plot_png({k: doc[k] for k in ("modes", "by_scene")})
     write_bytes_atomic(out / "experiment.png", png)
     write_text_atomic(out / "report.html", experiment_report(doc, png))
+
+
+def _home(rig, start_yaw_rad: float, rate_rad_s: float) -> None:
+    """Between two trials on a hardware rig: the neck and the eyes to 0, the lenses wide,
+    the body turned back to the heading it started the experiment at (by its pose
+    estimate), everything settled."""
+    from control.aiming import turn_body
+    from hw.interface import JOINTS
+
+    lo = rig.spec.joint_limits_rad("left_focal_mm")[0]
+    rig.command({j: (lo if j.endswith("_mm") else 0.0) for j in JOINTS})
+    T = rig.pose_estimate().T_world_robot
+    yaw = math.atan2(T[1, 0], T[0, 0])
+    turn_body(rig, (yaw - start_yaw_rad + math.pi) % (2 * math.pi) - math.pi, rate_rad_s)
+    rig.wait_settled()
+
+
+def rig_experiment(
+    out: str | Path,
+    mrig,
+    modes: list[str],
+    trials: int = 1,
+    budget_s: float = 60.0,
+    progress=None,
+) -> dict:
+    """The search experiment on a hardware rig (`mrig`: evaluation.mission_rigs'
+    hardware_mission_rig): the target stands wherever it stands; each trial searches for
+    it once in each mode from the heading the robot started at (`_home` between trials),
+    with times from the trial's start (MissionClock). Scored against the emulator's truth
+    where `mrig` has one (`--truth`), else the bearing errors are null. Writes and returns
+    the document as `search_experiment` does; closes the rig."""
+    from control.mission import Mission, MissionConfig
+    from evaluation.mission_scoring import FrameTruths
+    from evaluation.mission_wrappers import MissionClock
+    from hw.interface import rig_view
+
+    rig = mrig.rig
+    t0 = time.perf_counter()
+    logs = []
+    try:
+        T = rig.pose_estimate().T_world_robot
+        start_yaw = math.atan2(T[1, 0], T[0, 0])
+        for i in range(trials):
+            for m in modes:
+                if logs:
+                    _home(rig, start_yaw, MissionConfig().turn_rate_rad_s)
+                if progress is not None:
+                    progress(f"trial {i + 1}/{trials}, {m} search")
+                clock = MissionClock(rig, rig.now_s())
+                cfg = MissionConfig(search_mode=m, search_only=True, search_budget_s=budget_s)
+                logs.append((i, m, Mission(rig_view(clock), cfg).run()))
+        _home(rig, start_yaw, MissionConfig().turn_rate_rad_s)
+    finally:
+        rig.safe_stop()
+        rig.close()
+    wall = time.perf_counter() - t0
+    truth = mrig.truth_after(rig)
+    rows = []
+    for i, m, log in logs:
+        placement = {"index": i, "kind": "as placed", "xy_m": None}
+        row = trial_row("rig", m, placement, log)
+        if truth is not None:
+            # the log's stamps run from the trial's start; the truth's frames are by seq
+            row["bearing_error_deg"] = detection_bearing_error_deg(log, FrameTruths(truth.by_seq))
+        rows.append(row)
+    doc = {
+        "schema": SCHEMA,
+        "trials_per_scene": trials,
+        "seed": None,
+        "scenes": ["rig"],
+        "budget_s": budget_s,
+        "realism": mrig.realism,
+        "realism_profile": None,
+        "rig": {**mrig.describe, "truth": None if truth is None else truth.info},
+        **summarise(rows),
+        "rows": rows,
+        "benchmark": {"wall_s": wall, "executor": "serial", "workers": 1},
+    }
+    _write(Path(out), doc)
     return doc

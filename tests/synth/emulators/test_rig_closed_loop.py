@@ -182,13 +182,17 @@ def _emulated_missions(tmp_path: Path, missions: list[list[str]]) -> list[tuple]
         ready = _ready_line(emu, timeout_s=120)
         for k, argv in enumerate(missions):
             out = tmp_path / f"mission{k}"
+            # an entry starting "experiment" runs `experiment search` on the rig instead
+            cmd, name = (["mission", "--no-progress"], "mission.json")
+            if argv[:1] == ["experiment"]:
+                cmd, name, argv = (["experiment", "search"], "experiment.json", argv[1:])
             m = subprocess.run(
-                [sys.executable, "-m", "cli.main", "mission", "--rig-config",
-                 ready["rig_config"], "--no-progress", "--out", str(out), *argv],
+                [sys.executable, "-m", "cli.main", *cmd, "--rig-config",
+                 ready["rig_config"], "--out", str(out), *argv],
                 cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)),
                 capture_output=True, text=True, timeout=300,
             )  # fmt: skip
-            path = out / "mission.json"
+            path = out / name
             assert path.is_file(), m.stdout[-3000:] + m.stderr[-3000:]
             done.append((m, json.loads(path.read_text())))
     finally:
@@ -208,14 +212,25 @@ def test_mission_flags_act_on_the_hardware_rig(tmp_path, capsys):
     mission is not scored, and the document says so; --record records the rig."""
     from cli.main import main
 
-    (scored, a), (unscored, b) = _emulated_missions(
+    (scored, a), (unscored, b), (_, exp) = _emulated_missions(
         tmp_path,
         [
             ["--truth", str(tmp_path / "emu"), "--search", "synchronous", "--fail-eye",
              "left@0", "--frames", "5", "--search-budget-s", "30"],
             ["--frames", "1", "--search-budget-s", "2", "--shift-budget-m", "0", "--record"],
+            ["experiment", "--truth", str(tmp_path / "emu"), "--trials", "1", "--modes",
+             "negative", "--budget-s", "30"],
         ],
     )  # fmt: skip
+    # the search experiment runs on the rig config too, scored against the emulator
+    from tests.docs.schema_check import validator
+
+    validator("experiment").validate(exp)
+    (row,) = exp["rows"]
+    assert exp["scenes"] == ["rig"] and exp["rig"]["truth"]["source"] == "emulator"
+    assert row["mode"] == "negative" and row["detected"], row
+    assert 0 < row["time_to_detect_s"] < 30  # from the trial's start, not the machine's clock
+    assert row["bearing_error_deg"] is not None and row["bearing_error_deg"] < TOL_BEARING_DEG
     for doc in (a, b):
         check_schema(doc)
     m = a["mission"]
