@@ -3,6 +3,7 @@
 import json
 
 import cli.main as cli_main
+from tests.figure_bands import check
 
 
 def _png(path):
@@ -16,7 +17,8 @@ def test_analyze_fov_reproduces_the_papers_finding(tmp_path, capsys):
     for key, sign in (("overlap", "negative"), ("merge", "positive")):
         assert d["fov"][key]["dominant"] == "outward"
         share = d["outward_share_percent"][key]
-        assert share["sign"] == sign and share["ours_ss"] > 50
+        assert share["sign"] == sign
+        check(f"analyze_fov.{key}.outward_share_pct", share["ours_ss"])
     assert d["checks"]["fov_radii_max_abs_diff_m"] < 1e-7
     assert d["checks"]["resolution_sync_max_rel_diff"] < 1e-6
     # the resolution conclusions: finer with larger f, smaller pixel and smaller z

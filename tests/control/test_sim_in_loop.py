@@ -30,6 +30,7 @@ from hw.errors import FrameTimeout
 from hw.interface import rig_view
 from synth.scene import compile_scene, load_scene, target_rest_position
 from synth.sim_rig import SimRig
+from tests.figure_bands import check
 
 N_PLACEMENTS = int(os.environ.get("SIL_PLACEMENTS", "4"))
 TRACK_S = float(os.environ.get("SIL_TRACK_S", "10"))
@@ -213,8 +214,8 @@ def test_a_manoeuvring_target_is_tracked_within_the_envelope():
     assert log.success, log.reason
     r = sc["refined_px"]
     assert r["rms"] <= REFINED_RMS_TOL_PX and r["max"] <= PAPER_ENVELOPE_PX, r
-    # the filter's world position against truth: reported, and within half a metre
-    assert sc["tracking"]["world_m"]["rms"] < 0.5
+    # the filter's world position against truth, within its registered band
+    check("sim_in_loop.manoeuvre.world_m_rms", sc["tracking"]["world_m"]["rms"])
     assert sc["predicted_frames"] <= 0.1 * frames
 
 
@@ -229,7 +230,7 @@ def test_head_on_target_at_half_a_metre_per_second_keeps_its_distance():
     assert min(t.range_m for t in log.track) >= 2.0  # backs off faster than 0.3 m/s
     assert min(t.drive[0] for t in log.track) < -0.35
     assert sc["refined_px"]["max"] <= PAPER_ENVELOPE_PX
-    assert sc["tracking"]["world_m"]["max"] < 0.5
+    check("sim_in_loop.head_on.world_m_max", sc["tracking"]["world_m"]["max"])
 
 
 @pytest.mark.slow
@@ -258,7 +259,7 @@ def test_target_behind_a_box_is_lost_predicted_and_reacquired():
     assert np.max(jumps) < 1.5 and np.median(jumps) < 0.02
     # after the re-search the range comes from a measurement, not the default
     assert all(d.range_source != "default" for d in log.detections)
-    assert sc["tracking"]["world_m"]["rms"] < 0.5
+    check("sim_in_loop.behind_box.world_m_rms", sc["tracking"]["world_m"]["rms"])
 
 
 # -- an eye failing -------------------------------------------------------------------
