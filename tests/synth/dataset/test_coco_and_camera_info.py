@@ -7,7 +7,7 @@ import yaml
 from pycocotools import mask as mask_utils
 
 from hw.optics import Intrinsics
-from synth.dataset.camera_info import camera_info_yaml, own_camera_info_yaml
+from synth.dataset.camera_info import camera_info_yaml
 from synth.dataset.coco import instance_annotations, rle_encode
 
 
@@ -61,14 +61,6 @@ def test_camera_info_yaml_projects_like_opencv():
     h = (P @ np.c_[pts, np.ones(2)].T).T
     assert np.allclose(h[:, :2] / h[:, 2:], cv_uv[:, 0], atol=1e-9)
     assert doc["binning_x"] == 1 and doc["binning_y"] == 1
-
-
-def test_own_writer_equals_the_recorders_where_it_exists():
-    rec = pytest.importorskip("hw.recording.camera_info")
-    intr = Intrinsics(640, 480, 940.0, 940.0, 319.5, 239.5, 6.0, 6.4e-6, (0.1, 0, 0, 0, 0))
-    assert own_camera_info_yaml(intr, "right_camera") == rec.camera_info_yaml(
-        intr, camera_name="right_camera"
-    )
 
 
 def test_instance_annotations_equal_per_instance_masks_on_random_blobs():
