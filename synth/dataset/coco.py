@@ -6,6 +6,11 @@ Masks are COCO's uncompressed RLE: ``{"size": [h, w], "counts": [n0, n1, ...]}``
 image (pixel edges, so a one-pixel object at column u has x = u, w = 1). Each image's
 `file_name` is relative to the set's directory. `iscrowd` is 0: each annotation is one
 object instance.
+
+Written here rather than with pycocotools: its encoder writes compressed RLE strings,
+and a product dependency only for that would pull its C build into the runtime; pycocotools
+stays the independent reader the tests load every set with, and they check this encoder's
+masks against its decoding (tests/synth/dataset/test_coco_and_camera_info.py).
 """
 
 from __future__ import annotations
