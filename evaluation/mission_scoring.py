@@ -29,6 +29,7 @@ from evaluation.figures import (
     position_error_m,
     stats,
 )
+from hw.interface import JOINTS
 from hw.spec import SIDES
 
 #: a scan detection farther than this from the true centre (px), and outside the target's
@@ -285,15 +286,7 @@ def why_failed(log, truths: FrameTruths, has_target: bool) -> str:
     )
 
 
-_JOINT_COLS = (
-    "neck_pan_rad",
-    "left_pan_rad",
-    "left_tilt_rad",
-    "right_pan_rad",
-    "right_tilt_rad",
-    "left_focal_mm",
-    "right_focal_mm",
-)
+_JOINT_COLS = JOINTS  # the rig interface's joints, in its order
 
 
 def telemetry_rows(log, truths: FrameTruths) -> list[dict]:
