@@ -65,8 +65,10 @@ def measure_mission(quick: bool = False, progress: Callable[[str], None] = print
     """The default mission on each scene and profile: its accuracy figures and speed."""
     figures = []
     with tempfile.TemporaryDirectory(prefix="chameleon-figures-") as tmp:
-        for scene in MISSION_SCENES:
-            for profile in MISSION_PROFILES:
+        # quick: the flat scene under two profiles, enough to see the run and its file work
+        scenes = MISSION_SCENES[:1] if quick else MISSION_SCENES
+        for scene in scenes:
+            for profile in MISSION_PROFILES[:2] if quick else MISSION_PROFILES:
                 args = ["mission", "--scene", scene, "--realism", profile]
                 if quick:
                     args += ["--frames", "20"]

@@ -9,16 +9,16 @@ from cli.main import main
 
 @pytest.mark.slow
 def test_quick_figures_run_writes_stamped_figures_and_the_check_reads_them(tmp_path, capsys):
-    assert main(["figures", "--quick", "--root", str(tmp_path)]) == 0
+    assert main(["figures", "--quick", "--group", "mission", "--root", str(tmp_path)]) == 0
     doc = json.loads((tmp_path / "docs" / "results.json").read_text())
     g = doc["groups"]["mission"]
     assert g["stamp"]["quick"] is True and g["stamp"]["cores"] >= 1
     names = set(g["figures"])
-    for scene in ("flat", "sand"):
-        for profile in ("ideal", "realistic"):
-            assert f"mission.{scene}.{profile}.tracking.refined_px_rms" in names
-    f = g["figures"]["mission.sand.realistic.tracking.refined_px_rms"]
-    assert f["profile"] == "realistic" and "--scene sand --realism realistic" in f["command"]
+    for profile in ("ideal", "realistic"):  # quick: the flat scene under two profiles
+        for fig in ("detection.bearing_deg", "alignment.heading_deg", "tracking.world_m_rms"):
+            assert f"mission.flat.{profile}.{fig}" in names
+    f = g["figures"]["mission.flat.realistic.tracking.refined_px_rms"]
+    assert f["profile"] == "realistic" and "--scene flat --realism realistic" in f["command"]
     # a page that quotes one figure rightly passes the check; a stale quote fails it
     fig = g["figures"]["mission.flat.ideal.tracking.world_m_rms"]
     text = f"{fig['value']:.{fig['digits']}f} {fig['unit']}"
