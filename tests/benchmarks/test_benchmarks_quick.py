@@ -32,6 +32,7 @@ def test_the_benchmarks_are_found():
     assert len(SCRIPTS) >= 10, SCRIPTS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", SCRIPTS, ids=[p.stem for p in SCRIPTS])
 def test_quick_mode_runs_and_prints_figures(script, tmp_path):
     env = {**os.environ, "PYTHONPATH": str(ROOT), "HOME": str(tmp_path)}

@@ -171,6 +171,7 @@ def test_lost_target_goes_back_to_search():
     assert ev["tracking"]["refined_px"]["rms"] < TRACK_MEAN_TOL_PX
 
 
+@pytest.mark.slow
 def test_same_seed_same_log_through_the_view_or_not():
     def run(view):
         log, _, _ = _mission("sand", _xy(5.0, 30.0), (0.0, 0.1), frames=30, view=view)

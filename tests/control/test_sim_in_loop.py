@@ -219,6 +219,7 @@ def test_a_manoeuvring_target_is_tracked_within_the_envelope():
     assert sc["predicted_frames"] <= 0.1 * frames
 
 
+@pytest.mark.slow
 def test_head_on_target_at_half_a_metre_per_second_keeps_its_distance():
     p0, v = np.array([6.0, 0.3]), np.array([-0.5, 0.0])
 
@@ -306,6 +307,7 @@ def test_one_eyed_start_on_sand_ranges_by_the_targets_size():
 # -- determinism ----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_same_seed_same_mission_json(tmp_path):
     import cli.main as cli_main
 

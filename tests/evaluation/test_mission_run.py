@@ -124,6 +124,7 @@ def _progress_reached(err_path: Path, phase: str, timeout_s: float) -> bool:
     return False
 
 
+@pytest.mark.slow
 def test_sigterm_writes_the_partial_mission_marked_interrupted(tmp_path):
     out, err = tmp_path / "m", tmp_path / "stderr"
     env = dict(os.environ, PYTHONPATH=str(ROOT))

@@ -85,6 +85,7 @@ def test_missing_file_says_so(tmp_path):
         load_rig_config(tmp_path / "nope.toml")
 
 
+@pytest.mark.slow
 def test_hw_check_against_emulated_devices(tmp_path, capsys):
     with (
         SerialPtzEmulator("pelco-d", [1, 3], wire_baud=0) as ptz,

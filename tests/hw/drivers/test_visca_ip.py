@@ -24,6 +24,7 @@ def emu():
         yield e
 
 
+@pytest.mark.slow
 def test_move_zoom_and_inquiries(emu, until):
     head = ViscaIpHead("left_head", emu.address, emu.port, cal())
     try:

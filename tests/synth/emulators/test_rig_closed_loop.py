@@ -205,6 +205,7 @@ def _emulated_missions(tmp_path: Path, missions: list[list[str]]) -> list[tuple]
     return done
 
 
+@pytest.mark.slow
 def test_mission_flags_act_on_the_hardware_rig(tmp_path, capsys):
     """Through the emulated devices: --search synchronous searches with synchronous eyes,
     --fail-eye left@0 blackens the left camera's frames (the left eye fails and takes no
@@ -322,6 +323,7 @@ def test_emulate_rig_keeps_an_earlier_truth(capsys, tmp_path):
     assert earlier.read_text() == '{"index": 0}\n'
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ptz", ["pelco-d", "visca-ip"])
 def test_rig_toml_drives_the_emulated_devices(tmp_path, ptz):
     """rig.toml opened by hw.hardware_rig's own loader and drivers moves the emulated heads,
