@@ -150,9 +150,29 @@ def measure_live(quick: bool = False, progress: Callable[[str], None] = print) -
     ]
 
 
+def measure_memory(quick: bool = False, progress: Callable[[str], None] = print) -> list[Figure]:
+    """A mission's peak resident memory at two lengths (benchmarks/bench_mission_memory.py:
+    1,000 and 20,000 tracked frames; quick: 10 and 50), and its growth per frame beside
+    that of its log (mission.json)."""
+    progress("figures: python benchmarks/bench_mission_memory.py (minutes)")
+    doc, command = run_benchmark("bench_mission_memory.py", quick)
+    m = doc["mission_memory"]
+    out = [
+        Figure(f"memory.peak_rss_mib_{r['frames']}_frames", r["peak_rss_mib"], "MiB", "ideal",
+               command, 0)
+        for r in m["runs"]
+    ]  # fmt: skip
+    out.append(Figure("memory.growth_kib_per_frame", m["growth_kib_per_frame"], "KiB", "ideal",
+                      command, 1))  # fmt: skip
+    out.append(Figure("memory.log_kib_per_frame", m["log_kib_per_frame"], "KiB", "ideal",
+                      command, 2))  # fmt: skip
+    return out
+
+
 #: group name -> its measuring run
 GROUPS: dict[str, Callable[..., list[Figure]]] = {
     "mission": measure_mission,
     "budget": measure_budget,
     "live": measure_live,
+    "memory": measure_memory,
 }
