@@ -47,7 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_rig_options(p)
     p.add_argument("--out", default="renders/experiment", help="output directory")
     p.set_defaults(func=run)
-    p.set_defaults(_defaults={d: p.get_default(d) for d in SIM_ONLY})
+    from cli.mission_rig import remember_sim_defaults
+
+    remember_sim_defaults(p, SIM_ONLY)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -126,18 +128,12 @@ def _run_on_rig(args: argparse.Namespace, modes: list[str]) -> int:
     """The experiment on the hardware rig of --rig-config (evaluation.experiment)."""
     import sys
 
-    from cli.mission_rig import open_mission_rig
+    from cli.mission_rig import open_mission_rig, refuse_sim_options
     from cli.sim_options import check_out_dir
     from evaluation.experiment import rig_experiment
     from hw.errors import RigError
 
-    for dest in SIM_ONLY:
-        if getattr(args, dest) != args._defaults[dest]:
-            flag = "--" + dest.replace("_", "-")
-            raise CliError(
-                f"{flag} acts on the simulator only; on a hardware rig (--rig-config) the "
-                "target stands where it stands: leave it out"
-            )
+    refuse_sim_options(args, "on a hardware rig (--rig-config) the target stands where it stands")
     check_out_dir(args.out)
     try:
         mrig = open_mission_rig(args)

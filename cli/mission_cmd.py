@@ -167,7 +167,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     from cli.live_option import add_live_option  # --live [PORT]: Foxglove
 
     add_live_option(p)
-    p.set_defaults(func=run, _sim_defaults={d: p.get_default(d) for d in SIM_ONLY})
+    from cli.mission_rig import remember_sim_defaults
+
+    p.set_defaults(func=run)
+    remember_sim_defaults(p, SIM_ONLY)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -192,7 +195,11 @@ def run(args: argparse.Namespace) -> int:
     if args.truth is not None and not hardware:
         raise CliError("--truth scores a mission on a hardware rig: give --rig-config too")
     if hardware:
-        _refuse_sim_options(args)
+        from cli.mission_rig import refuse_sim_options
+
+        refuse_sim_options(
+            args, "a hardware rig (--rig-config) has its own world, target, camera mode and spec"
+        )
     cfg = MissionConfig(
         search_mode=args.search,
         roi_rad=(math.radians(roi[0]), math.radians(roi[1])),
@@ -229,18 +236,6 @@ def run(args: argparse.Namespace) -> int:
         sig = doc["interrupted"]["signal"]
         print(f"chameleon mission: interrupted by {sig}; the log is partial", file=sys.stderr)
     return exit_code(doc)
-
-
-def _refuse_sim_options(args: argparse.Namespace) -> None:
-    """CliError naming the first simulator-only option given with --rig-config."""
-    for dest, default in args._sim_defaults.items():
-        value = getattr(args, dest)
-        if value != default:
-            flag = "--" + dest.replace("_", "-")
-            raise CliError(
-                f"{flag} acts on the simulator only; a hardware rig (--rig-config) has its "
-                "own world, target, camera mode and spec: leave it out"
-            )
 
 
 def _check_frames_dir(args: argparse.Namespace, out) -> None:

@@ -44,6 +44,21 @@ def add_rig_options(p: argparse.ArgumentParser) -> None:
     )
 
 
+def remember_sim_defaults(p: argparse.ArgumentParser, dests: tuple[str, ...]) -> None:
+    """Keep the defaults of the simulator-only options `dests` on the parsed arguments,
+    for `refuse_sim_options` (after every option of `p` is added)."""
+    p.set_defaults(_sim_defaults={d: p.get_default(d) for d in dests})
+
+
+def refuse_sim_options(args: argparse.Namespace, why: str) -> None:
+    """CliError naming the first simulator-only option given with --rig-config (one not
+    at its default), and `why` it cannot act on a hardware rig."""
+    for dest, default in args._sim_defaults.items():
+        if getattr(args, dest) != default:
+            flag = "--" + dest.replace("_", "-")
+            raise CliError(f"{flag} acts on the simulator only; {why}: leave it out")
+
+
 def open_hardware(path: str) -> Rig:
     from hw.hardware_rig import RigConfigError, load_rig_config
 

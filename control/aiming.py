@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from hw.interface import Rig, check_joint_limits
-from hw.transforms import apply_T, invert_T
+from hw.transforms import apply_T, invert_T, wrap_angle_rad
 
 
 def command_checked(rig: Rig, targets: dict[str, float]) -> None:
@@ -51,10 +51,6 @@ def _yaw(T_world_robot: np.ndarray) -> float:
     return math.atan2(float(T_world_robot[1, 0]), float(T_world_robot[0, 0]))
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def turn_body(
     rig: Rig,
     angle_rad: float,
@@ -89,14 +85,14 @@ def turn_body(
         est = rig.pose_estimate()
         raw = _yaw(est.T_world_robot)
         if est.stamp_s > last_stamp:  # a new odometry reading: is the body turning?
-            turning = abs(_wrap(raw - last_raw)) / (est.stamp_s - last_stamp)
+            turning = abs(wrap_angle_rad(raw - last_raw)) / (est.stamp_s - last_stamp)
             moving = turning > STOPPED_RATE_RAD_S
             last_stamp, last_raw = est.stamp_s, raw
         # a hardware rig's odometry is polled (tens of ms old): add the turn the commands
         # sent since its stamp will have made, so the loop does not overshoot (zero for a
         # simulated rig, whose estimate is stamped now)
         yaw = raw + _commanded_turn(sent, est.stamp_s, rig.now_s())
-        err = _wrap(goal - yaw)
+        err = wrap_angle_rad(goal - yaw)
         moving = moving or w_cmd != 0.0
         if abs(err) <= tolerance_rad:
             if w_cmd == 0.0 and not moving:

@@ -338,13 +338,14 @@ def _home(rig, start_yaw_rad: float, rate_rad_s: float) -> None:
     the body turned back to the heading it started the experiment at (by its pose
     estimate), everything settled."""
     from control.aiming import turn_body
+    from control.mission.context import yaw_of
     from hw.interface import JOINTS
+    from hw.transforms import wrap_angle_rad
 
     lo = rig.spec.joint_limits_rad("left_focal_mm")[0]
     rig.command({j: (lo if j.endswith("_mm") else 0.0) for j in JOINTS})
-    T = rig.pose_estimate().T_world_robot
-    yaw = math.atan2(T[1, 0], T[0, 0])
-    turn_body(rig, (yaw - start_yaw_rad + math.pi) % (2 * math.pi) - math.pi, rate_rad_s)
+    yaw = yaw_of(rig.pose_estimate().T_world_robot)
+    turn_body(rig, wrap_angle_rad(yaw - start_yaw_rad), rate_rad_s)
     rig.wait_settled()
 
 
@@ -363,6 +364,7 @@ def rig_experiment(
     where `mrig` has one (`--truth`), else the bearing errors are null. Writes and returns
     the document as `search_experiment` does; closes the rig."""
     from control.mission import Mission, MissionConfig
+    from control.mission.context import yaw_of
     from evaluation.mission_scoring import FrameTruths
     from evaluation.mission_wrappers import MissionClock
     from hw.interface import rig_view
@@ -371,8 +373,7 @@ def rig_experiment(
     t0 = time.perf_counter()
     logs = []
     try:
-        T = rig.pose_estimate().T_world_robot
-        start_yaw = math.atan2(T[1, 0], T[0, 0])
+        start_yaw = yaw_of(rig.pose_estimate().T_world_robot)
         for i in range(trials):
             for m in modes:
                 if logs:

@@ -32,16 +32,13 @@ from control.mission_log import DetectionRecord, ScanDetection, SearchRecord
 from control.search_planner import ScanPlan, plan_search
 from hw.kinematics import pixel_ray_robot
 from hw.spec import SIDES
+from hw.transforms import wrap_angle_rad
 from perception.scan_decision import decide_scan
 
 #: a joint that moves by more than this (rad) between waypoints counts a rotation
 MOVE_RAD = 1e-4
 #: obstacles seen farther than this (m) are not taken as blocking the view
 SEEN_RANGE_M = 15.0
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 class Planner:
@@ -61,7 +58,7 @@ class Planner:
         rest = min(2 * math.pi - w + 2 * cfg.overlap_rad, 2 * math.pi)
         # the first scan spanned [c0 - w/2, c0 + w/2]; after turning by the search turn
         # (right +) the rest of the circle is centred opposite c0, seen from the new heading
-        centre = _wrap(cfg.roi_centre_rad[0] + math.pi - cfg.search_turn_rad)
+        centre = wrap_angle_rad(cfg.roi_centre_rad[0] + math.pi - cfg.search_turn_rad)
         return (rest, h), (centre, el)
 
     def plan(self, scan: int, eyes: tuple[str, ...]) -> ScanPlan:
@@ -111,7 +108,7 @@ class Search:
                 ctx.command({"neck_pan_rad": 0.0})
                 # the search turn from the first scan's heading (right +), whatever the
                 # body turned during that scan (fixed mode)
-                turn = cfg.search_turn_rad + _wrap(yaw_of(ctx.rig.pose()) - ref_yaw)
+                turn = cfg.search_turn_rad + wrap_angle_rad(yaw_of(ctx.rig.pose()) - ref_yaw)
                 turn_body(ctx.rig, turn, cfg.turn_rate_rad_s)
             eyes = ctx.eyes.alive
             unusable = ctx.unusable_frames
@@ -160,7 +157,7 @@ class Search:
             if cfg.search_mode == "fixed":
                 az = wp.net_azimuth_rad("left")
                 joints.update(neck_pan_rad=0.0, left_pan_rad=0.0, right_pan_rad=0.0)
-                rel = _wrap(yaw_of(ctx.rig.pose()) - (start_yaw - az))
+                rel = wrap_angle_rad(yaw_of(ctx.rig.pose()) - (start_yaw - az))
                 if abs(rel) > 1e-6:
                     ctx.command(joints)
                     turn_body(ctx.rig, rel, cfg.turn_rate_rad_s)

@@ -2,17 +2,9 @@
 
 `McapWriter(path)` writes a rosbag2 directory (``metadata.yaml`` and ``<name>.mcap``)
 through rosbags with the ROS 2 Humble typestore, CDR-encoded (``ros2msg`` schemas); the
-topic names, frame ids and types are hw.recording.topics', the messages
-hw.recording.ros_messages' (the live view, hw.recording.live, serves the same):
-
-=============================== =============================== ===========================
-topic                           type                            frame_id
-=============================== =============================== ===========================
-``/<camera>/image/compressed``  sensor_msgs/msg/CompressedImage ``<camera>_camera_optical``
-``/<camera>/camera_info``       sensor_msgs/msg/CameraInfo      ``<camera>_camera_optical``
-``/joint_states``               sensor_msgs/msg/JointState      (none)
-``/tf``, ``/tf_static``         tf2_msgs/msg/TFMessage          parent -> child frames
-=============================== =============================== ===========================
+topic names, frame ids and types are hw.recording.topics' (its docstring has the table:
+the camera images and CameraInfo, ``/joint_states``, ``/tf`` and ``/tf_static``), the
+messages hw.recording.ros_messages' (the live view, hw.recording.live, serves the same).
 
 An image and its CameraInfo share one header (stamp and frame_id). Stamps are the rig's
 clock (s -> ns): for a frame, the start of its exposure; the message's log time equals its
